@@ -1,0 +1,20 @@
+"""apf-ocp: guidance and optimal control of vehicles in external flow fields.
+
+Dynamics and potentials are written once as CasADi expressions
+(:mod:`apf_ocp.fields`, :mod:`apf_ocp.vehicles`, :mod:`apf_ocp.potentials`),
+compiled once per scenario (:func:`compile_model`) and shared by every method.
+"""
+from .api import METHODS, solve
+from .errors import ScenarioError
+from .fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, SumField, Uniform,
+                     UserField, Wind)
+from .model import Model, compile_model
+from .results import Compute, Result
+from .scenario import APFSettings, Mission, Scenario, load_scenario, scenario_from_dict
+from . import vehicles, potentials, fields
+
+__version__ = "0.1.0"
+__all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "APFSettings", "Mission", "load_scenario",
+           "scenario_from_dict", "compile_model", "Model", "Result", "Compute", "ParabolicStream",
+           "Sandbar", "Uniform", "LinearShear", "ExpressionField", "UserField", "SumField", "Wind",
+           "vehicles", "potentials", "fields"]

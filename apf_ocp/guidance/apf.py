@@ -1,0 +1,217 @@
+"""Baseline APF guidance, as Listings B.1 (motorboat) and B.2 (sailboat).
+
+Each APF step of length dt [s]:
+
+1. the commanded change of velocity, delta-v = -K grad(phi) - v  (Fig. 3.4),
+   where v is the ground velocity the guidance believes in: the velocity through
+   the water plus its *model* of the current (none in the thesis);
+2. the control threshold: no update while v is within ``threshold_deg`` of
+   -grad(phi) (the Listings' ``pot_ang``);
+3. saturation: |delta-v| <= accel_max * dt when ``saturate``;
+4. the control that realises delta-v: the motorboat's thrust is delta-v/dt; the
+   sailboat's sail angle (and drag) come from a small bounded root solve with the
+   exact Jacobian of the compiled dynamics, with the thesis's fallback (sail
+   along the commanded velocity) when no solution exists.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..model import Model
+from ..vehicles import KinematicSailboat, Motorboat, Sailboat
+
+
+def _apf_delta_v_function(model: Model) -> ca.Function:
+    """delta_v(x) -> (dv, updated, saturated): steps 1-3 above as one SX Function."""
+    sc = model.scenario
+    apf = sc.apf
+    x = ca.SX.sym("x", model.nx)
+    r = x[:2]
+    grad = model.grad_phi(r)
+    believed_current = model.planner_current(r)
+    v = x[2:4] + believed_current
+    dv = -apf.gain * grad - v
+    nv, ng = ca.norm_2(v), ca.norm_2(grad)
+    # angle between v and -grad (Listing B.1); v = 0 gives 90 deg as there.
+    cos_angle = ca.if_else(nv > 0, -ca.dot(v, grad) / (nv * ca.fmax(ng, 1e-300)), 0.0)
+    angle = ca.acos(ca.fmin(1.0, ca.fmax(-1.0, cos_angle))) * 180.0 / math.pi
+    updated = ca.logic_or(angle > apf.threshold_deg, ng == 0)
+    dv = ca.if_else(updated, dv, ca.DM.zeros(2))
+    saturated = ca.SX(0)
+    accel_max = getattr(sc.vehicle, "accel_max", math.inf)
+    if apf.saturate and math.isfinite(accel_max):
+        limit = accel_max * apf.dt
+        ndv = ca.norm_2(dv)
+        saturated = ndv > limit
+        dv = ca.if_else(saturated, dv * limit / ca.fmax(ndv, 1e-300), dv)
+    return ca.Function("apf_delta_v", [x], [dv, updated, saturated], ["x"], ["dv", "updated", "saturated"])
+
+
+class APFGuidance:
+    """``law(t, x) -> u`` for the baseline APF (see the module docstring).
+
+    Counters: ``steps``, ``threshold_holds`` (no update), ``saturated`` (delta-v
+    clipped), ``sail_solved`` / ``sail_fallback`` (sailboat root solve outcomes).
+    ``commanded_position`` is where the law expected to be after the step with
+    no external forces (the red triangles of Fig. 3.8).
+    """
+
+    def __init__(self, model: Model):
+        self.model = model
+        self.scenario = model.scenario
+        self.dt = self.scenario.apf.dt
+        self.delta_v = _apf_delta_v_function(model)
+        vehicle = self.scenario.vehicle
+        if not isinstance(vehicle, (Motorboat, Sailboat)):
+            from ..errors import ScenarioError
+            raise ScenarioError(f"the APF law needs a vehicle with a velocity state (motorboat or sailboat), "
+                                f"not {vehicle.kind}", "vehicle.type", self.scenario.source)
+        self.sail = SailInversion(model) if isinstance(vehicle, Sailboat) else None
+        self.counters = {"steps": 0, "threshold_holds": 0, "saturated": 0}
+        if self.sail is not None:
+            self.counters.update(sail_solved=0, sail_fallback=0)
+        self.iterations = 0
+        self.commanded_position = None
+
+    def __call__(self, t, x):
+        dv, updated, saturated = (np.asarray(o).ravel() for o in self.delta_v(x))
+        c = self.counters
+        c["steps"] += 1
+        c["threshold_holds"] += int(not updated[0])
+        c["saturated"] += int(saturated[0])
+        v_new = x[2:4] + dv
+        self.commanded_position = x[:2] + self.dt * v_new
+        if self.sail is None:
+            return dv / self.dt
+        u, solved, iters = self.sail.solve(x, dv, self.dt)
+        self.iterations += iters
+        c["sail_solved" if solved else "sail_fallback"] += 1
+        return u
+
+
+class SailInversion:
+    """Find the sail angle (and drag, when ``apf.use_drag``) that realises a delta-v.
+
+    ``apf.sail_solve = "delta_v"``: solve dt * a(theta, D_y) = delta-v, where a is
+    the compiled sailboat acceleration (Eq. A.1), by projected Gauss-Newton with
+    the exact CasADi Jacobian, inside the sail and drag bounds.
+    ``"thesis"``: Listing B.2's equations, which equate the *new velocity*
+    v + delta-v with dt * a(theta); the Listing's sail angle is not bounded.
+    When no root exists, "thesis" points the sail along the commanded velocity
+    v + delta-v with no drag (Listing B.2's fallback); "delta_v" uses the bounded
+    least-squares solution, the achievable delta-v closest to the command (what
+    the thesis's text describes).
+
+    The Gauss-Newton iterations are unrolled into one SX Function (``ITERATIONS``
+    steps), so a solve is one call and can be code-generated with the rest.
+    """
+
+    TOL = 1e-8
+    ITERATIONS = 12
+
+    def __init__(self, model: Model):
+        sc = model.scenario
+        self.mode = sc.apf.sail_solve
+        self.use_drag = bool(sc.apf.use_drag and sc.vehicle.drag_max > 0)
+        lo, hi = model.control_bounds()
+        lo, hi = list(lo), list(hi)
+        if self.mode == "thesis":
+            lo[0], hi[0] = -math.inf, math.inf
+        if not self.use_drag:
+            lo[1] = hi[1] = 0.0
+        self.lo, self.hi = np.array(lo, float), np.array(hi, float)
+        self.fn = self._newton_function(model)
+        self.previous = None
+
+    def _newton_function(self, model):
+        x = ca.SX.sym("x", model.nx)
+        target = ca.SX.sym("target", 2)
+        dt = ca.SX.sym("dt")
+        u0 = ca.SX.sym("u0", model.nu)
+        u_sym = ca.SX.sym("u", model.nu)
+        res_expr = dt * model.dynamics(x, u_sym)[2:4] - target
+        free = [0, 1] if self.use_drag else [0]
+        jac_expr = ca.jacobian(res_expr, u_sym[free])
+        res_fn = ca.Function("res", [x, u_sym, target, dt], [res_expr, jac_expr])
+        u = u0
+        for _ in range(self.ITERATIONS):
+            res, J = res_fn(x, u, target, dt)
+            JT = J.T
+            step = -ca.solve(ca.mtimes(JT, J) + 1e-12 * ca.SX.eye(len(free)), ca.mtimes(JT, res))
+            parts = [u[i] for i in range(model.nu)]
+            for j, i in enumerate(free):
+                parts[i] = ca.fmin(ca.fmax(u[i] + step[j], self.lo[i]), self.hi[i])
+            u = ca.vertcat(*parts)
+        res, _ = res_fn(x, u, target, dt)
+        return ca.Function("sail_gauss_newton", [x, target, dt, u0], [u, ca.norm_2(res)],
+                           ["x", "target", "dt", "u0"], ["u", "residual"])
+
+    def solve(self, x, dv, dt):
+        """(u, solved, iterations) for the commanded delta-v ``dv`` from state ``x``."""
+        v_new = x[2:4] + dv
+        target = v_new if self.mode == "thesis" else dv
+        fallback = np.array([_wrap_into(math.atan2(v_new[1], v_new[0]), self.lo[0], self.hi[0]), 0.0])
+        starts = [fallback] + ([self.previous] if self.previous is not None else [])
+        tol = self.TOL * (1.0 + float(np.linalg.norm(target)))
+        best, best_res = fallback, math.inf
+        for k, u0 in enumerate(starts, 1):
+            u, res = self.fn(x, target, dt, np.clip(u0, self.lo, self.hi))
+            u, res = np.asarray(u).ravel(), float(res)
+            if res < tol:
+                self.previous = u
+                return u, True, k * self.ITERATIONS
+            if res < best_res:
+                best, best_res = u, res
+        # No root: Listing B.2 sails along the commanded velocity; the sound mode
+        # takes the achievable delta-v closest to the command (the thesis's text).
+        chosen = fallback if self.mode == "thesis" else best
+        self.previous = chosen
+        return chosen, False, len(starts) * self.ITERATIONS
+
+
+def _wrap_into(angle, lo, hi):
+    """The angle (mod 2 pi) closest to the interval [lo, hi], clipped into it."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return angle
+    mid = 0.5 * (lo + hi)
+    angle = mid + math.remainder(angle - mid, 2 * math.pi)
+    return min(max(angle, lo), hi)
+
+
+def run_apf(scenario, **options):
+    """Solve ``scenario`` with the baseline APF; returns a :class:`~apf_ocp.results.Result`."""
+    import time
+    from ..model import compile_model
+    from ..simulate import build_result, simulate
+
+    progress = options.pop("progress", None)
+    if options:
+        from ..errors import ScenarioError
+        raise ScenarioError(f"unknown option(s) for method apf: {', '.join(sorted(options))}", source="<python>")
+    tic = time.perf_counter()
+    model = compile_model(scenario)
+    law = APFGuidance(model)
+    build_s = time.perf_counter() - tic
+    tic = time.perf_counter()
+    roll = simulate(model, law, scenario.apf.dt, progress=progress)
+    solve_s = time.perf_counter() - tic
+    n = len(roll.controls)
+    control_t = [k * scenario.apf.dt for k in range(n)] + [float(roll.t[-1])]
+    extra = {}
+    if roll.commanded_positions is not None:
+        extra["commanded_positions"] = {"x": roll.commanded_positions[:, 0].tolist(),
+                                        "y": roll.commanded_positions[:, 1].tolist()}
+    settings = {"apf": _apf_settings(scenario)}
+    return build_result("apf", model, roll.t, roll.states, roll.controls, control_t, build_s=build_s,
+                        solve_s=solve_s, step_times=roll.step_times, iterations=law.iterations,
+                        ended=roll.ended, counters=law.counters, settings=settings, extra=extra)
+
+
+def _apf_settings(scenario) -> dict:
+    from dataclasses import asdict
+    d = asdict(scenario.apf)
+    d["knowledge_scale"] = scenario.apf.knowledge_scale
+    return d

@@ -1,0 +1,139 @@
+"""The one place that turns a :class:`Scenario` into compiled CasADi Functions.
+
+Every consumer (APF laws, simulator, OCP, hybrid, code generation, plots) calls
+these Functions; nothing re-implements the dynamics or a derivative.  All
+Functions are pure SX graphs (a user's Python callable is traced once here), so
+each can be code-generated to C.
+"""
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .fields import ScaledField
+from .scenario import Scenario
+
+#: RK4 substeps per call of ``step``: dt = 0.5 s keeps the error below 1e-9 m
+#: on the thesis cases (tested against CVODES in tests/test_model.py).
+RK4_SUBSTEPS = 4
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """Compiled Functions of one scenario (see :func:`compile_model`).
+
+    Functions (r is the 2-vector position [m], x the state, u the control):
+
+    - ``current(r) -> (u, v)`` the true current [m/s], Eq. 3.1-3.4;
+    - ``current_jacobian(r) -> J`` its 2x2 Jacobian d(u, v)/dr [1/s];
+    - ``planner_current(r) -> (u, v)`` the guidance's model of it (scaled);
+    - ``phi(r)``, ``grad_phi(r)``, ``hess_phi(r)`` the guidance potential at the
+      scenario's goal, its exact gradient and Hessian (CasADi AD);
+    - ``phi_goal(r, goal)``, ``grad_phi_goal(r, goal)`` the same with the goal as input;
+    - ``dynamics(x, u) -> xdot`` the vehicle in the true current;
+    - ``planner_dynamics(x, u)`` the vehicle in the planner's current;
+    - ``ground_velocity(x, u) -> v`` dx/dt, dy/dt [m/s];
+    - ``step(x, u, dt) -> x_next`` RK4 with ``RK4_SUBSTEPS`` substeps, control held;
+    - ``planner_step(x, u, dt)`` the same in the planner's current.
+    """
+    scenario: Scenario
+    knowledge_scale: float
+    nx: int
+    nu: int
+    current: ca.Function
+    current_jacobian: ca.Function
+    planner_current: ca.Function
+    phi: ca.Function
+    grad_phi: ca.Function
+    hess_phi: ca.Function
+    phi_goal: ca.Function
+    grad_phi_goal: ca.Function
+    dynamics: ca.Function
+    planner_dynamics: ca.Function
+    ground_velocity: ca.Function
+    step: ca.Function
+    planner_step: ca.Function
+
+    @property
+    def vehicle(self):
+        return self.scenario.vehicle
+
+    def control_bounds(self):
+        return self.scenario.vehicle.control_bounds(self.scenario.wind)
+
+
+def _rk4(f, x, u, dt, substeps):
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = f(x, u)
+        k2 = f(x + h / 2 * k1, u)
+        k3 = f(x + h / 2 * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def _build(scenario: Scenario, scale: float) -> Model:
+    vehicle, wind = scenario.vehicle, scenario.wind
+    nx, nu = len(vehicle.states), len(vehicle.controls)
+    r = ca.SX.sym("r", 2)
+    goal = ca.SX.sym("goal", 2)
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    dt = ca.SX.sym("dt")
+
+    def field_fn(field, name):
+        cu, cv = field.velocity(r[0], r[1])
+        return ca.Function(name, [r], [ca.vertcat(cu, cv)], ["r"], ["uv"])
+
+    current = field_fn(scenario.current, "current")
+    planner_field = scenario.current if scale == 1.0 else ScaledField(scenario.current, scale)
+    planner_current = field_fn(planner_field, "planner_current")
+    current_jacobian = ca.Function("current_jacobian", [r], [ca.jacobian(current(r), r)], ["r"], ["J"])
+
+    potential = scenario.potential()
+    phi_expr = potential.value(r, goal)
+    grad_expr = ca.gradient(phi_expr, r)
+    hess_expr = ca.jacobian(grad_expr, r)
+    g0 = ca.DM(scenario.goal)
+    phi_goal = ca.Function("phi_goal", [r, goal], [phi_expr], ["r", "goal"], ["phi"])
+    grad_phi_goal = ca.Function("grad_phi_goal", [r, goal], [grad_expr], ["r", "goal"], ["grad"])
+    phi = ca.Function("phi", [r], [ca.substitute(phi_expr, goal, g0)], ["r"], ["phi"])
+    grad_phi = ca.Function("grad_phi", [r], [ca.substitute(grad_expr, goal, g0)], ["r"], ["grad"])
+    hess_phi = ca.Function("hess_phi", [r], [ca.substitute(hess_expr, goal, g0)], ["r"], ["hess"])
+
+    def dyn_fn(cur, name):
+        c = cur(x[:2])
+        return ca.Function(name, [x, u], [vehicle.dynamics(x, u, (c[0], c[1]), wind)], ["x", "u"], ["xdot"])
+
+    dynamics = dyn_fn(current, "dynamics")
+    planner_dynamics = dyn_fn(planner_current, "planner_dynamics")
+    ground_velocity = ca.Function("ground_velocity", [x, u], [dynamics(x, u)[:2]], ["x", "u"], ["v"])
+    step = ca.Function("step", [x, u, dt], [_rk4(dynamics, x, u, dt, RK4_SUBSTEPS)],
+                       ["x", "u", "dt"], ["x_next"])
+    planner_step = ca.Function("planner_step", [x, u, dt], [_rk4(planner_dynamics, x, u, dt, RK4_SUBSTEPS)],
+                               ["x", "u", "dt"], ["x_next"])
+    return Model(scenario, scale, nx, nu, current, current_jacobian, planner_current, phi, grad_phi,
+                 hess_phi, phi_goal, grad_phi_goal, dynamics, planner_dynamics, ground_velocity,
+                 step, planner_step)
+
+
+_CACHE: "weakref.WeakKeyDictionary[Scenario, dict]" = weakref.WeakKeyDictionary()
+
+
+def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> Model:
+    """Compile (once per scenario and planner knowledge) the scenario's Functions.
+
+    ``knowledge_scale`` is the planner's knowledge of the current (1 full, 0
+    none); it defaults to the scenario's ``apf.current_knowledge``.
+    """
+    if not isinstance(scenario, Scenario):
+        from .errors import ScenarioError
+        raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}", source="<python>")
+    scale = scenario.apf.knowledge_scale if knowledge_scale is None else float(knowledge_scale)
+    per_scenario = _CACHE.setdefault(scenario, {})
+    if scale not in per_scenario:
+        per_scenario[scale] = _build(scenario, scale)
+    return per_scenario[scale]

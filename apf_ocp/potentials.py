@@ -1,0 +1,169 @@
+"""Artificial potentials, written once as CasADi expressions of position.
+
+Every potential has ``value(p, goal)`` for a position ``p`` and a goal, both
+2-vectors [m] (CasADi symbols or arrays), and returns a scalar expression.  The
+compiled model differentiates these exactly (``grad_phi``, ``hess_phi``); no
+gradient is written by hand.  The scenario's potential is the sum of one
+attractive term and any repulsive terms (:class:`PotentialSum`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+
+def _as_matrix(Q) -> ca.DM:
+    return ca.DM(Q) if not isinstance(Q, (int, float)) else ca.DM.eye(2) * float(Q)
+
+
+class Potential:
+    def value(self, p, goal):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def to_dict(self) -> dict:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class QuadraticAttractive(Potential):
+    """phi = 1/2 (p - goal)^T Q (p - goal), Eq. 2.3 / 3.9.  Q [1/s units of gain]."""
+    Q: tuple = ((0.002, 0.0), (0.0, 0.002))
+
+    def value(self, p, goal):
+        r = p - goal
+        return 0.5 * ca.mtimes([r.T, _as_matrix(self.Q), r])
+
+    def to_dict(self):
+        return {"type": "quadratic", "Q": [list(row) for row in self.Q]}
+
+
+@dataclass(frozen=True)
+class GaussianAttractive(Potential):
+    """A Gaussian well at the goal (Eq. 2.1 / 3.10 in spirit).
+
+    phi = -lam * exp(-1/2 [((x - x_o)/sigma_x)^2 + ((y - y_o)/sigma_y)^2]).
+    The thesis prints the exponent without squares, which is not a well (it has
+    no minimum), and gives no constants; we use the squared form, with
+    ``lam`` [m^2/s], ``sigma_x``, ``sigma_y`` [m] as the shaping parameters.
+    """
+    lam: float = 100.0
+    sigma_x: float = 100.0
+    sigma_y: float = 100.0
+
+    def value(self, p, goal):
+        r = p - goal
+        return -self.lam * ca.exp(-0.5 * ((r[0] / self.sigma_x) ** 2 + (r[1] / self.sigma_y) ** 2))
+
+    def to_dict(self):
+        return {"type": "gaussian", "lambda": self.lam, "sigma_x": self.sigma_x, "sigma_y": self.sigma_y}
+
+
+@dataclass(frozen=True)
+class HarmonicAttractive(Potential):
+    """Uniform flow plus a sink at the goal, Eq. 2.2.
+
+    phi = -U (x cos a + y sin a) + lam/(2 pi) log(sqrt(|p - goal|^2 + eps^2)).
+    ``eps`` [m] (default 1e-3) keeps the sink finite at the goal itself.
+    """
+    lam: float = 2.0 * math.pi
+    uniform_speed: float = 0.0
+    uniform_angle_deg: float = 0.0
+    eps: float = 1e-3
+
+    def value(self, p, goal):
+        a = math.radians(self.uniform_angle_deg)
+        r = p - goal
+        flow = -self.uniform_speed * (p[0] * math.cos(a) + p[1] * math.sin(a))
+        return flow + self.lam / (2 * math.pi) * 0.5 * ca.log(r[0] ** 2 + r[1] ** 2 + self.eps ** 2)
+
+    def to_dict(self):
+        return {"type": "harmonic", "lambda": self.lam, "uniform_speed": self.uniform_speed,
+                "uniform_angle_deg": self.uniform_angle_deg, "eps": self.eps}
+
+
+@dataclass(frozen=True)
+class EllipseRepulsive(Potential):
+    """The Listings' ellipse repulsion (Listing B.1 ``rep_grad_pot``).
+
+    phi_r = mu * phi_q(p) / (d(p) - 1),  d = (p - c)^T P (p - c),  P = I / radius^2,
+    with phi_q = 1/2 (p - goal)^T Q (p - goal).  The gradient Listing B.1 codes,
+    mu/(d - 1) (I - P (p - c) r^T / (d - 1)) Q r, is exactly the gradient of this
+    phi_r with r = p - goal.  The Listing passes the absolute position as r (its
+    runs all set radius 0, so it never mattered); ``about_origin = true``
+    reproduces that, the default measures from the goal so the term vanishes there.
+    Defined outside the ellipse (d > 1).
+    """
+    xc: float
+    yc: float
+    radius: float
+    mu: float = 0.2
+    Q: tuple = ((0.002, 0.0), (0.0, 0.002))
+    about_origin: bool = False
+
+    def value(self, p, goal):
+        c = ca.DM([self.xc, self.yc])
+        d = ca.sumsqr(p - c) / self.radius ** 2
+        r = p if self.about_origin else p - goal
+        return self.mu * 0.5 * ca.mtimes([r.T, _as_matrix(self.Q), r]) / (d - 1)
+
+    def to_dict(self):
+        return {"type": "ellipse", "xc": self.xc, "yc": self.yc, "radius": self.radius,
+                "mu": self.mu, "Q": [list(row) for row in self.Q], "about_origin": self.about_origin}
+
+
+@dataclass(frozen=True)
+class ExponentialRepulsive(Potential):
+    """phi_r = lam exp(-(p - c)^T N (p - c) / sigma), Eq. 2.4 (N = n I or a 2x2 matrix)."""
+    xc: float
+    yc: float
+    lam: float = 1.0
+    N: tuple = ((1.0, 0.0), (0.0, 1.0))
+    sigma: float = 100.0
+
+    def value(self, p, goal):
+        r = p - ca.DM([self.xc, self.yc])
+        return self.lam * ca.exp(-ca.mtimes([r.T, _as_matrix(self.N), r]) / self.sigma)
+
+    def to_dict(self):
+        return {"type": "exponential", "xc": self.xc, "yc": self.yc, "lambda": self.lam,
+                "N": [list(row) for row in self.N], "sigma": self.sigma}
+
+
+@dataclass(frozen=True)
+class InverseDistanceRepulsive(Potential):
+    """phi_r = lam / sqrt(|p - c|^2 + eps^2), Eq. 2.5 (eps = 0 is the thesis's form)."""
+    xc: float
+    yc: float
+    lam: float = 1.0
+    eps: float = 0.0
+
+    def value(self, p, goal):
+        r = p - ca.DM([self.xc, self.yc])
+        return self.lam / ca.sqrt(ca.sumsqr(r) + self.eps ** 2)
+
+    def to_dict(self):
+        return {"type": "inverse_distance", "xc": self.xc, "yc": self.yc, "lambda": self.lam,
+                "eps": self.eps}
+
+
+@dataclass(frozen=True)
+class PotentialSum(Potential):
+    """phi = phi_a + sum(phi_r): the scenario's total potential."""
+    terms: tuple = field(default_factory=tuple)
+
+    def value(self, p, goal):
+        total = 0
+        for term in self.terms:
+            total = total + term.value(p, goal)
+        return total
+
+    def to_dict(self):
+        return {"type": "sum", "terms": [t.to_dict() for t in self.terms]}
+
+
+ATTRACTIVE_TYPES = {"quadratic": QuadraticAttractive, "gaussian": GaussianAttractive,
+                    "harmonic": HarmonicAttractive}
+REPULSIVE_TYPES = {"ellipse": EllipseRepulsive, "exponential": ExponentialRepulsive,
+                   "inverse_distance": InverseDistanceRepulsive}

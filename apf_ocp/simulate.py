@@ -1,0 +1,174 @@
+"""Closed-loop propagation with the compiled dynamics, and the thesis's metrics.
+
+The plant is always the true scenario (``Model.step``, RK4 with substeps on the
+true current); a guidance law sees only the state and its own model.  A run
+ends at the finish (the goal's y line, or the goal itself), at ``t_max``, or
+when the state stops being finite.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import Model
+from .results import Compute, Result
+from .scenario import Mission
+
+
+@dataclass
+class Rollout:
+    """A propagated trajectory: states at t (n+1 rows), controls held over each
+    interval (n rows), and why it ended."""
+    t: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    ended: str
+    step_times: list = field(default_factory=list)
+    commanded_positions: np.ndarray | None = None
+
+
+def ground_velocities(model: Model, states, controls) -> np.ndarray:
+    """Ground velocity at every node; a node uses the control of the interval it starts
+    (the last node the last control)."""
+    n = len(states)
+    out = np.zeros((n, 2))
+    for k in range(n):
+        u = controls[min(k, len(controls) - 1)] if len(controls) else np.zeros(model.nu)
+        out[k] = np.asarray(model.ground_velocity(states[k], u)).ravel()
+    return out
+
+
+def _crossed(mission: Mission, start_y: float, goal_y: float, y: float) -> bool:
+    sign = 1.0 if goal_y >= start_y else -1.0
+    return sign * (y - goal_y) >= -mission.finish_tol
+
+
+def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = None,
+             t_max: float | None = None, progress=None) -> Rollout:
+    """Run ``law(t, x) -> u`` in closed loop with the true plant, holding each
+    control for ``dt`` [s].  ``law`` may have ``commanded_position`` (the position
+    the law expected to reach, for Fig. 3.8)."""
+    scenario = model.scenario
+    mission = mission or scenario.mission
+    t_max = mission.t_max if t_max is None else t_max
+    if x0 is None:
+        x0 = initial_state(scenario)
+    goal = np.asarray(scenario.goal, float)
+    start_y, goal_y = scenario.start[1], scenario.goal[1]
+    n_max = int(math.ceil(t_max / dt - 1e-9))
+    ts, xs, us, cmd, step_times = [0.0], [np.asarray(x0, float)], [], [], []
+    ended = "t_max"
+    x = xs[0]
+    for k in range(n_max):
+        t = k * dt
+        tic = time.perf_counter()
+        u = np.asarray(law(t, x), float).ravel()
+        step_times.append(time.perf_counter() - tic)
+        cmd.append(getattr(law, "commanded_position", None))
+        x_next = np.asarray(model.step(x, u, dt)).ravel()
+        us.append(u)
+        if not np.all(np.isfinite(x_next)):
+            ended = "non_finite"
+            break
+        ts.append(t + dt)
+        xs.append(x_next)
+        x = x_next
+        if progress is not None and k % 200 == 0:
+            progress(t + dt, t_max)
+        if mission.finish == "line":
+            if _crossed(mission, start_y, goal_y, x[1]):
+                _clip_to_line(ts, xs, goal_y)
+                ended = "finish_line"
+                break
+        else:
+            speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u)).ravel()))
+            if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
+                ended = "goal"
+                break
+    commanded = None
+    if cmd and all(c is not None for c in cmd):
+        commanded = np.array(cmd, float)
+    return Rollout(np.array(ts), np.array(xs), np.array(us).reshape(len(us), model.nu),
+                   ended, step_times, commanded)
+
+
+def _clip_to_line(ts, xs, goal_y):
+    """If the last interval passed the finish line, end it on the line (linear
+    interpolation within the interval), so t_f does not depend on the step length."""
+    y0, y1 = xs[-2][1], xs[-1][1]
+    if (y1 - goal_y) * (y0 - goal_y) < 0:
+        s = (goal_y - y0) / (y1 - y0)
+        xs[-1] = xs[-2] + s * (xs[-1] - xs[-2])
+        ts[-1] = ts[-2] + s * (ts[-1] - ts[-2])
+
+
+def initial_state(scenario) -> np.ndarray:
+    x0 = list(scenario.start)
+    if scenario.vehicle.has_velocity_state:
+        x0 += list(scenario.mission.start_velocity)
+    return np.array(x0, float)
+
+
+def metrics(model: Model, states, controls, t) -> dict:
+    """t_f, final state, x-distance from goal, position error, final speed, total distance."""
+    scenario = model.scenario
+    goal = np.asarray(scenario.goal, float)
+    vel = ground_velocities(model, states, controls)
+    final = states[-1]
+    path = np.diff(states[:, :2], axis=0)
+    return {
+        "t_f": float(t[-1]),
+        "final_state": {"x": float(final[0]), "y": float(final[1]),
+                        "vx": float(vel[-1, 0]), "vy": float(vel[-1, 1])},
+        "x_distance_from_goal": float(abs(final[0] - goal[0])),
+        "position_error": float(np.linalg.norm(final[:2] - goal)),
+        "final_speed": float(np.linalg.norm(vel[-1] - np.asarray(scenario.mission.goal_velocity))),
+        "total_distance": float(np.sum(np.linalg.norm(path, axis=1))),
+        "velocity": vel,
+    }
+
+
+def build_result(method: str, model: Model, t, states, controls, control_t, *, build_s: float,
+                 solve_s: float, step_times=(), iterations: int = 0, ended: str = "",
+                 counters=None, settings=None, extra=None, status: str | None = None,
+                 message: str = "") -> Result:
+    """Assemble a :class:`Result` from a trajectory; status "converged" when the final
+    position is within goal_tol and the final speed within speed_tol."""
+    scenario = model.scenario
+    mission = scenario.mission
+    m = metrics(model, states, controls, t)
+    if status is None:
+        ok = m["position_error"] <= mission.goal_tol and m["final_speed"] <= mission.speed_tol
+        if ended == "non_finite":
+            status, message = "failed", message or "the state became non-finite"
+        elif ok:
+            status = "converged"
+        else:
+            status = "not_converged"
+            why = []
+            if m["position_error"] > mission.goal_tol:
+                why.append(f"ended {m['position_error']:.2f} m from the goal (goal_tol {mission.goal_tol:g} m)")
+            if m["final_speed"] > mission.speed_tol:
+                why.append(f"final speed {m['final_speed']:.2f} m/s (speed_tol {mission.speed_tol:g} m/s)")
+            if ended == "t_max":
+                why.append(f"stopped at t_max = {mission.t_max:g} s")
+            message = message or "; ".join(why)
+    vel = m.pop("velocity")
+    steps = list(step_times)
+    trajectory = {"t": list(map(float, t))}
+    for i, name in enumerate(scenario.vehicle.states[:2]):
+        trajectory[name] = states[:, i].tolist()
+    trajectory["vx"], trajectory["vy"] = vel[:, 0].tolist(), vel[:, 1].tolist()
+    if scenario.vehicle.has_velocity_state:
+        trajectory["vx_water"], trajectory["vy_water"] = states[:, 2].tolist(), states[:, 3].tolist()
+    ctrl = {"t": list(map(float, control_t))}
+    ctrl.update(scenario.vehicle.report_controls(controls))
+    compute = Compute(total_s=build_s + solve_s, build_s=build_s, solve_s=solve_s, steps=len(steps),
+                      per_step_median_s=float(np.median(steps)) if steps else 0.0,
+                      per_step_max_s=float(np.max(steps)) if steps else 0.0, iterations=int(iterations))
+    return Result(method=method, scenario=scenario.name, status=status, compute=compute,
+                  trajectory=trajectory, controls=ctrl, message=message or f"ended at {ended}",
+                  counters=dict(counters or {}), settings=dict(settings or {}), extra=dict(extra or {}), **m)

@@ -1,0 +1,1 @@
+"""Scenario files shipped with apf-ocp (thesis cases and examples)."""
