@@ -26,7 +26,7 @@ def check_method(method: str) -> str:
     if not isinstance(method, str) or method not in METHODS:
         hint = difflib.get_close_matches(str(method), list(METHODS), n=1)
         extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-        raise ScenarioError(f"unknown method {method!r}; available: {', '.join(METHODS)}{extra}", "method")
+        raise ScenarioError(f"unknown method {method!r}; available: {', '.join(METHODS)}{extra}", "--method")
     return method
 
 

@@ -1,0 +1,74 @@
+"""Figures drawn from Results (never from private state): trajectories over the
+current's speed contours and over the potential's contours (like Fig. 3.5/3.6)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .model import compile_model
+
+
+def _grid_eval(fn, X, Y):
+    pts = np.vstack([X.ravel(), Y.ravel()])
+    out = np.asarray(fn.map(pts.shape[1])(pts))
+    return out
+
+
+def _domain(scenario, results, margin=0.08):
+    xs = [scenario.start[0], scenario.goal[0]]
+    ys = [scenario.start[1], scenario.goal[1]]
+    for r in results:
+        xs += [min(r.trajectory["x"]), max(r.trajectory["x"])]
+        ys += [min(r.trajectory["y"]), max(r.trajectory["y"])]
+    if scenario.width is not None:
+        ys = [0.0, scenario.width]
+        if max(xs) - min(xs) < scenario.width:
+            mid = 0.5 * (max(xs) + min(xs))
+            xs += [mid - scenario.width / 2, mid + scenario.width / 2]
+    dx, dy = max(xs) - min(xs), max(ys) - min(ys)
+    return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - margin * dy * (scenario.width is None),
+                                                           max(ys) + margin * dy * (scenario.width is None))
+
+
+def plot_trajectories(scenario, results, path, title=None, markers=None, labels=None):
+    """Two panels: speed of the current |U| with the trajectories, and the guidance
+    potential phi with the trajectories.  ``results`` is a list of Results."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    model = compile_model(scenario)
+    (x0, x1), (y0, y1) = _domain(scenario, results)
+    X, Y = np.meshgrid(np.linspace(x0, x1, 120), np.linspace(y0, y1, 120))
+    uv = _grid_eval(model.current, X, Y)
+    speed = np.hypot(uv[0], uv[1]).reshape(X.shape)
+    phi = _grid_eval(model.phi, X, Y).reshape(X.shape)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), constrained_layout=True)
+    panels = ((axes[0], speed, "current speed |U| [m/s]"), (axes[1], phi, "potential phi"))
+    styles = ["b.-", "k-", "r--", "g-.", "m:", "c-"]
+    for ax, field, label in panels:
+        cs = ax.contour(X, Y, field, levels=15, cmap="cool", linewidths=0.8)
+        ax.clabel(cs, fontsize=7, inline=True, fmt="%.3g")
+        for i, r in enumerate(results):
+            ax.plot(r.trajectory["x"], r.trajectory["y"], styles[i % len(styles)], ms=2, lw=1,
+                    label=f"{labels[i] if labels else r.method} (t_f = {r.t_f:.2f} s)")
+            cmd = r.extra.get("commanded_positions") if markers == "commanded" else None
+            if cmd:
+                ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
+        ax.plot(*scenario.start, "gs", label="start A")
+        ax.plot(*scenario.goal, "r*", ms=10, label="goal B")
+        for obstacle in scenario.obstacles:
+            if hasattr(obstacle, "radius"):
+                a = np.linspace(0, 2 * np.pi, 100)
+                ax.plot(obstacle.xc + obstacle.radius * np.cos(a), obstacle.yc + obstacle.radius * np.sin(a), "r-")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(label, fontsize=10)
+    axes[0].legend(loc="best", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
