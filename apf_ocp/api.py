@@ -18,8 +18,13 @@ def _apf(scenario, **options):
     return run_apf(scenario, **options)
 
 
+def _ocp(scenario, **options):
+    from .ocp import run_ocp
+    return run_ocp(scenario, **options)
+
+
 #: method name -> callable(scenario, **options) -> Result
-METHODS = {"apf": _apf}
+METHODS = {"apf": _apf, "ocp": _ocp}
 
 
 def check_method(method: str) -> str:

@@ -64,7 +64,8 @@ class Model:
         return self.scenario.vehicle.control_bounds(self.scenario.wind)
 
 
-def _rk4(f, x, u, dt, substeps):
+def rk4(f, x, u, dt, substeps):
+    """``substeps`` classic RK4 steps of length dt/substeps with the control held."""
     h = dt / substeps
     for _ in range(substeps):
         k1 = f(x, u)
@@ -111,9 +112,9 @@ def _build(scenario: Scenario, scale: float) -> Model:
     dynamics = dyn_fn(current, "dynamics")
     planner_dynamics = dyn_fn(planner_current, "planner_dynamics")
     ground_velocity = ca.Function("ground_velocity", [x, u], [dynamics(x, u)[:2]], ["x", "u"], ["v"])
-    step = ca.Function("step", [x, u, dt], [_rk4(dynamics, x, u, dt, RK4_SUBSTEPS)],
+    step = ca.Function("step", [x, u, dt], [rk4(dynamics, x, u, dt, RK4_SUBSTEPS)],
                        ["x", "u", "dt"], ["x_next"])
-    planner_step = ca.Function("planner_step", [x, u, dt], [_rk4(planner_dynamics, x, u, dt, RK4_SUBSTEPS)],
+    planner_step = ca.Function("planner_step", [x, u, dt], [rk4(planner_dynamics, x, u, dt, RK4_SUBSTEPS)],
                                ["x", "u", "dt"], ["x_next"])
     return Model(scenario, scale, nx, nu, current, current_jacobian, planner_current, phi, grad_phi,
                  hess_phi, phi_goal, grad_phi_goal, dynamics, planner_dynamics, ground_velocity,
@@ -121,6 +122,13 @@ def _build(scenario: Scenario, scale: float) -> Model:
 
 
 _CACHE: "weakref.WeakKeyDictionary[Scenario, dict]" = weakref.WeakKeyDictionary()
+
+
+def step_function(dynamics: ca.Function, substeps: int, name: str = "step") -> ca.Function:
+    """(x, u, dt) -> x_next by RK4 with ``substeps`` substeps on ``dynamics``."""
+    nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
+    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
+    return ca.Function(name, [x, u, dt], [rk4(dynamics, x, u, dt, substeps)], ["x", "u", "dt"], ["x_next"])
 
 
 def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> Model:

@@ -185,6 +185,75 @@ class APFSettings:
                                     uniform_angle_deg=self.harmonic_uniform_angle_deg)
 
 
+@dataclass(frozen=True)
+class OCPSettings:
+    """The minimum-time OCP (all keys of ``[ocp]``), Eq. 3.8 by direct multiple shooting.
+
+    ``nodes`` control intervals with piecewise-constant controls; ``discretization``
+    "rk4" integrates the full model with ``substeps`` RK4 steps per interval,
+    "thesis" uses the closed-form step of Appendix A / Listing B.6 (parabolic
+    stream only: the Listings' x-update ignores the sandbars).  ``solver`` is
+    "ipopt", "fatrop" or "sqpmethod".  ``knows_current``: true (full), false (the
+    thesis's "propagated OCP": plan without the current, apply open loop), or a
+    scale factor.  ``starts``: initial guesses tried (1 = the default guess only);
+    the best local optimum is returned.  ``banks`` keeps 0 <= y <= width.
+    ``t_f_max`` [s] bounds the final time (Listing B.4 uses 200).
+    """
+    nodes: int = 30
+    solver: str = "ipopt"
+    discretization: str = "rk4"
+    substeps: int = 1
+    knows_current: Any = True
+    starts: int = 3
+    initial_guess: str = "auto"
+    banks: bool = True
+    t_f_guess: float = 0.0
+    t_f_max: float = 200.0
+    max_iter: int = 1000
+    tol: float = 1e-8
+
+    def __post_init__(self):
+        _integer(self.nodes, "ocp.nodes", lo=2, hi=5000)
+        _choice(self.solver, "ocp.solver", OCP_SOLVERS)
+        _choice(self.discretization, "ocp.discretization", ("rk4", "thesis"))
+        _integer(self.substeps, "ocp.substeps", lo=1, hi=100)
+        _knows(self.knows_current, "ocp.knows_current")
+        _integer(self.starts, "ocp.starts", lo=1, hi=64)
+        _choice(self.initial_guess, "ocp.initial_guess", ("auto", "line", "apf"))
+        _boolean(self.banks, "ocp.banks")
+        _number(self.t_f_guess, "ocp.t_f_guess", nonnegative=True)
+        _number(self.t_f_max, "ocp.t_f_max", positive=True)
+        _integer(self.max_iter, "ocp.max_iter", lo=1, hi=100000)
+        _number(self.tol, "ocp.tol", positive=True, hi=1.0)
+
+    @property
+    def knowledge_scale(self) -> float:
+        return _knows(self.knows_current, "ocp.knows_current")
+
+
+OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
+
+
+def _integer(value, key, lo=None, hi=None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ScenarioError(f"expected a whole number, got {value!r}", key)
+    if lo is not None and value < lo:
+        raise ScenarioError(f"must be at least {lo}, got {value}", key)
+    if hi is not None and value > hi:
+        raise ScenarioError(f"must be at most {hi}, got {value}", key)
+    return value
+
+
+def _knows(value, key) -> float:
+    """true/"full" -> 1, false/"none" -> 0, or a scale factor."""
+    if isinstance(value, bool):
+        return 1.0 if value else 0.0
+    return _knowledge(value, key)
+
+
 # ---------------------------------------------------------------- the scenario
 
 
@@ -207,6 +276,7 @@ class Scenario:
     obstacles: tuple = ()
     apf: APFSettings | None = None
     mission: Mission | None = None
+    ocp: OCPSettings | None = None
     width: float | None = None
     source: str = "<python>"
 
@@ -238,6 +308,9 @@ class Scenario:
                     raise ScenarioError("must be a repulsive potential from apf_ocp.potentials", f"obstacles[{i}]")
             set_(self, "apf", self.apf if self.apf is not None else APFSettings())
             set_(self, "mission", self.mission if self.mission is not None else Mission())
+            set_(self, "ocp", self.ocp if self.ocp is not None else OCPSettings())
+            if not isinstance(self.ocp, OCPSettings):
+                raise ScenarioError("must be apf_ocp.OCPSettings", "ocp")
             if not isinstance(self.apf, APFSettings):
                 raise ScenarioError("must be apf_ocp.APFSettings", "apf")
             if not isinstance(self.mission, Mission):
@@ -312,7 +385,9 @@ class _Table:
         return _Table(self.data.get(name, {}), self.key(name), allowed)
 
 
-TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf")
+TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf", "ocp")
+OCP_KEYS = ("nodes", "solver", "discretization", "substeps", "knows_current", "starts", "initial_guess",
+            "banks", "t_f_guess", "t_f_max", "max_iter", "tol")
 STREAM_KEYS = ("profile", "width", "u_max", "u", "v", "u0", "rate", "sandbars")
 SANDBAR_KEYS = ("xc", "yc", "sigma_x", "sigma_y", "u_max")
 WIND_KEYS = ("speed", "direction_deg")
@@ -434,6 +509,20 @@ def _read_apf(t: _Table) -> APFSettings:
     return replace(defaults, **kw)
 
 
+def _read_ocp(t: _Table) -> OCPSettings:
+    readers = {
+        "nodes": _integer, "substeps": _integer, "starts": _integer, "max_iter": _integer,
+        "solver": lambda v, k: _choice(v, k, OCP_SOLVERS),
+        "discretization": lambda v, k: _choice(v, k, ("rk4", "thesis")),
+        "initial_guess": lambda v, k: _choice(v, k, ("auto", "line", "apf")),
+        "knows_current": lambda v, k: (_knows(v, k), v)[1],
+        "banks": _boolean,
+    }
+    kw = {name: readers.get(name, lambda v, k: _number(v, k))(t.get(name), t.key(name))
+          for name in OCP_KEYS if t.has(name)}
+    return OCPSettings(**kw)
+
+
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     """Build a validated :class:`Scenario` from a TOML-shaped dictionary."""
     try:
@@ -462,8 +551,10 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
             mkw["finish"] = _choice(m.get("finish"), m.key("finish"), ("line", "goal"))
         apf = _read_apf(top.table("apf", APF_KEYS))
         obstacles = _read_obstacles(top.get("obstacles", []), apf.Q)
+        ocp = _read_ocp(top.table("ocp", OCP_KEYS))
         return Scenario(name=name, current=current, vehicle=vehicle, start=start, goal=goal, wind=wind,
-                        obstacles=obstacles, apf=apf, mission=Mission(**mkw), width=width, source=source)
+                        obstacles=obstacles, apf=apf, mission=Mission(**mkw), ocp=ocp, width=width,
+                        source=source)
     except ScenarioError as err:
         raise err.located(source) from None
 

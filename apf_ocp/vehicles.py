@@ -58,6 +58,52 @@ class Vehicle:
     def to_dict(self) -> dict:
         raise NotImplementedError
 
+    def relaxation(self, wind: Wind | None) -> "Relaxation | None":
+        """A convex relaxation of the control set, when the vehicle has one (see
+        :class:`Relaxation`); ``None`` when its control set is convex already."""
+        return None
+
+
+@dataclass(frozen=True)
+class Relaxation:
+    """A vehicle's control set, convexified: the same dynamics written in an
+    *effect* variable (the wind's push, the velocity through the water) that
+    enters linearly, with its nonconvex set (a circle) replaced by the disk it
+    bounds.  For minimum time the relaxed optimum lies on the circle, so the
+    relaxation is exact; its value is that it has far fewer local optima, so
+    it is the default way into the original problem (see apf_ocp.ocp).
+
+    ``controls`` names the relaxed controls, ``lbu``/``ubu`` box them,
+    ``path(w)`` gives g(w) <= 0, ``dynamics(state, w, current)`` the state
+    derivative, and ``to_controls(rows)`` maps relaxed rows back to the vehicle's
+    controls.
+    """
+    controls: tuple
+    lbu: tuple
+    ubu: tuple
+    center: tuple
+    radius: float
+    dynamics: object
+    to_controls: object
+
+    def path(self, w):
+        return [(w[0] - self.center[0]) ** 2 + (w[1] - self.center[1]) ** 2 - self.radius ** 2]
+
+
+def _push_circle(wind: Wind):
+    """The wind's push W cos(theta - beta) (cos theta, sin theta) over theta in
+    [beta - 90, beta + 90] deg is the circle of radius W/2 about (W/2)(cos beta,
+    sin beta), met once, at polar angle 2 theta - beta (Eq. 3.7, A.1)."""
+    beta = wind.direction
+    center = (0.5 * wind.speed * math.cos(beta), 0.5 * wind.speed * math.sin(beta))
+
+    def sail_angle(push_x, push_y):
+        import numpy as np
+        phi = np.arctan2(push_y - center[1], push_x - center[0])
+        phi = beta + np.remainder(phi - beta + math.pi, 2 * math.pi) - math.pi
+        return 0.5 * (phi + beta)
+    return center, 0.5 * wind.speed, sail_angle
+
 
 def _wind_terms(wind: Wind | None, sail_angle):
     """Wind push along the sail, W cos(theta - beta)  (Eq. 3.7, A.1)."""
@@ -136,6 +182,22 @@ class Sailboat(Vehicle):
         return {"type": self.kind, "drag_max": self.drag_max,
                 "sail_half_range_deg": self.sail_half_range_deg}
 
+    def relaxation(self, wind):
+        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
+            return None  # only the full half circle of sail angles is a whole circle of pushes
+        center, radius, sail_angle = _push_circle(wind)
+        W = wind.speed
+
+        def dynamics(state, w, current):
+            return ca.vertcat(current[0] + state[2], current[1] + state[3], w[0], w[1] - w[2])
+
+        def to_controls(rows):
+            import numpy as np
+            rows = np.atleast_2d(rows)
+            return np.column_stack([sail_angle(rows[:, 0], rows[:, 1]), rows[:, 2]])
+        return Relaxation(("push_x", "push_y", "drag_y"), (-W, -W, 0.0), (W, W, self.drag_max),
+                          center, radius, dynamics, to_controls)
+
 
 @dataclass(frozen=True)
 class KinematicSailboat(Vehicle):
@@ -159,6 +221,21 @@ class KinematicSailboat(Vehicle):
     def to_dict(self):
         return {"type": self.kind, "sail_half_range_deg": self.sail_half_range_deg}
 
+    def relaxation(self, wind):
+        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
+            return None
+        center, radius, sail_angle = _push_circle(wind)
+        W = wind.speed
+
+        def dynamics(state, w, current):
+            return ca.vertcat(current[0] + w[0], current[1] + w[1])
+
+        def to_controls(rows):
+            import numpy as np
+            rows = np.atleast_2d(rows)
+            return sail_angle(rows[:, 0], rows[:, 1])[:, None]
+        return Relaxation(("push_x", "push_y"), (-W, -W), (W, W), center, radius, dynamics, to_controls)
+
 
 @dataclass(frozen=True)
 class HeadingBoat(Vehicle):
@@ -181,6 +258,18 @@ class HeadingBoat(Vehicle):
 
     def to_dict(self):
         return {"type": self.kind, "speed": self.speed}
+
+    def relaxation(self, wind):
+        V = self.speed
+
+        def dynamics(state, w, current):
+            return ca.vertcat(current[0] + w[0], current[1] + w[1])
+
+        def to_controls(rows):
+            import numpy as np
+            rows = np.atleast_2d(rows)
+            return np.arctan2(rows[:, 1], rows[:, 0])[:, None]
+        return Relaxation(("velocity_x", "velocity_y"), (-V, -V), (V, V), (0.0, 0.0), V, dynamics, to_controls)
 
 
 VEHICLE_TYPES = {cls.kind: cls for cls in (Motorboat, Sailboat, KinematicSailboat, HeadingBoat)}

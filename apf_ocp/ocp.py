@@ -1,0 +1,468 @@
+"""The minimum-time optimal control problem (Eq. 3.8) on the compiled model.
+
+min T  s.t.  x_{k+1} = F(x_k, u_k, T/N),  x_0 = start,  x_N = goal,
+             u_lo <= u_k <= u_hi,  g(u_k) <= 0,  0 <= y_k <= width (banks).
+
+F is RK4 with substeps on the planner's model ("rk4"), or the Appendix A
+closed-form step that Listings B.4-B.6 use ("thesis").  The NLP is built once
+per (scenario, settings) by :class:`~apf_ocp.transcription.MultipleShooting`;
+the problem has several local optima, so by default several initial guesses
+are solved and the best optimum is kept.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .errors import ScenarioError
+from .fields import ParabolicStream, SumField
+from .model import Model, compile_model, step_function
+from .simulate import build_result, initial_state
+from .transcription import MultipleShooting, Solution
+
+#: RK4 substeps per interval for the open-loop check on the true plant
+CHECK_SUBSTEPS = 50
+
+
+def goal_state(scenario) -> np.ndarray:
+    x = list(scenario.goal)
+    if scenario.vehicle.has_velocity_state:
+        x += list(scenario.mission.goal_velocity)
+    return np.array(x, float)
+
+
+def parabolic_part(current):
+    if isinstance(current, ParabolicStream):
+        return current
+    if isinstance(current, SumField):
+        for part in current.parts:
+            if isinstance(part, ParabolicStream):
+                return part
+    return None
+
+
+def thesis_step(model: Model, scale: float, accel=None, nu=None) -> ca.Function:
+    """The closed-form step of Appendix A (Eq. A.3, A.7, A.10) as Listing B.6 codes it.
+
+    With the acceleration a = (a_x, a_y) held over dT, the velocity through the
+    water is updated exactly and y(t) is quadratic; x adds the exact integral of
+    the *parabolic* stream 4 U_max y (h - y)/h^2 along that y(t).  The sandbars
+    are not in it (the Listings' x-update has no sandbar term), which is the
+    difference between this discretization and the full model.
+    """
+    sc = model.scenario
+    stream = parabolic_part(sc.current)
+    if stream is None or not sc.vehicle.has_velocity_state:
+        raise ScenarioError("the thesis discretization needs a parabolic stream and a motorboat or sailboat",
+                            "ocp.discretization", sc.source)
+    h, vrm = stream.width, scale * stream.u_max
+    x = ca.SX.sym("x", 4)
+    u = ca.SX.sym("u", model.nu if nu is None else nu)
+    dT = ca.SX.sym("dT")
+    # the vehicle's own acceleration (no current term)
+    a = model.dynamics(x, u)[2:4] if accel is None else accel(x, u)
+    ax, ay = a[0], a[1]
+    x0, y0, u0, v0 = x[0], x[1], x[2], x[3]
+    # integral of y(t)(h - y(t)) over the step, y(t) = y0 + v0 t + ay t^2 / 2      (Eq. A.9-A.10)
+    stream_integral = (h * (y0 * dT + v0 * dT ** 2 / 2 + ay * dT ** 3 / 6)
+                       - (y0 ** 2 * dT + y0 * v0 * dT ** 2 + (v0 ** 2 + y0 * ay) * dT ** 3 / 3
+                          + v0 * ay * dT ** 4 / 4 + ay ** 2 * dT ** 5 / 20))
+    x_next = ca.vertcat(x0 + dT * (u0 + dT / 2 * ax) + 4 * vrm / h ** 2 * stream_integral,
+                        y0 + dT * (v0 + dT / 2 * ay),
+                        u0 + dT * ax,
+                        v0 + dT * ay)
+    return ca.Function("thesis_step", [x, u, dT], [x_next], ["x", "u", "dt"], ["x_next"])
+
+
+@dataclass
+class OCPProblem:
+    """A built minimum-time NLP and what it was built from."""
+    scenario: object
+    model: Model
+    planner: Model
+    step: ca.Function
+    nlp: MultipleShooting
+    build_s: float
+
+    @property
+    def nodes(self):
+        return self.nlp.N
+
+    def parameters(self, start=None, goal=None) -> np.ndarray:
+        start = initial_state(self.scenario) if start is None else np.asarray(start, float)
+        goal = goal_state(self.scenario) if goal is None else np.asarray(goal, float)
+        return np.concatenate([start, goal])
+
+
+def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
+    """Build the NLP once for ``scenario`` (its ``[ocp]`` settings, with ``overrides``
+    as keyword arguments of :class:`~apf_ocp.scenario.OCPSettings`).
+
+    ``relaxed`` builds the same OCP over the vehicle's convexified control set
+    (:meth:`~apf_ocp.vehicles.Vehicle.relaxation`) instead.
+    """
+    from dataclasses import replace
+    settings = replace(scenario.ocp, **overrides) if overrides else scenario.ocp
+    tic = time.perf_counter()
+    model = compile_model(scenario)
+    scale = settings.knowledge_scale
+    planner = compile_model(scenario, knowledge_scale=scale)
+    vehicle = scenario.vehicle
+    nx = len(vehicle.states)
+    relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
+    if relaxed and relaxation is None:
+        raise ValueError(f"{vehicle.kind} has no control relaxation")
+    if relaxation is None:
+        dynamics, nu = planner.planner_dynamics, len(vehicle.controls)
+        lbu, ubu = vehicle.control_bounds(scenario.wind)
+        path = vehicle.path_constraints
+    else:
+        nu = len(relaxation.controls)
+        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+        cur = planner.planner_current(xs[:2])
+        dynamics = ca.Function("relaxed_dynamics", [xs, ws], [relaxation.dynamics(xs, ws, (cur[0], cur[1]))])
+        lbu, ubu, path = relaxation.lbu, relaxation.ubu, relaxation.path
+    if settings.discretization == "thesis":
+        accel = None if relaxation is None else (lambda x, u: dynamics(x, u)[2:4])
+        step = thesis_step(model, scale, accel=accel, nu=nu)
+    else:
+        step = step_function(dynamics, settings.substeps, "planner_rk4")
+    lbx, ubx = [-math.inf] * nx, [math.inf] * nx
+    if settings.banks and scenario.width is not None:
+        lbx[1], ubx[1] = 0.0, scenario.width
+    nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
+                           t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
+                           tol=settings.tol)
+    problem = OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic)
+    problem.settings = settings
+    problem.relaxation = relaxation
+    return problem
+
+
+# ---------------------------------------------------------------- initial guesses
+
+
+def rollout(step: ca.Function, x0, controls, dt) -> np.ndarray:
+    """States under piecewise-constant ``controls`` through ``step`` (N+1 rows)."""
+    xs = [np.asarray(x0, float)]
+    for u in controls:
+        xs.append(np.asarray(step(xs[-1], u, dt)).ravel())
+    return np.array(xs)
+
+
+def _t_guess(problem: OCPProblem) -> float:
+    sc = problem.scenario
+    if problem.settings.t_f_guess > 0:
+        return problem.settings.t_f_guess
+    dist = float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1]))
+    v = sc.vehicle
+    if hasattr(v, "speed"):
+        return dist / v.speed
+    if hasattr(v, "accel_max") and math.isfinite(v.accel_max):
+        return 2.0 * math.sqrt(dist / v.accel_max) * 1.1  # bang-bang rest to rest, plus margin
+    if sc.wind is not None and sc.wind.speed > 0:
+        return 2.0 * math.sqrt(dist / (0.5 * sc.wind.speed))  # half the wind's push, rest to rest
+    return max(dist, 1.0)
+
+
+def line_guess(problem: OCPProblem, t_f: float, controls=None) -> np.ndarray:
+    """States on the straight line start -> goal (velocity of a rest-to-rest
+    profile), controls given or mid-range."""
+    sc, N = problem.scenario, problem.nodes
+    start, goal = initial_state(sc), goal_state(sc)
+    s = np.linspace(0.0, 1.0, N + 1)
+    states = start[None, :] + s[:, None] * (goal - start)[None, :]
+    if sc.vehicle.has_velocity_state:
+        d = np.asarray(sc.goal) - np.asarray(sc.start)
+        speed_profile = 6.0 * s * (1.0 - s) / t_f  # derivative of 3s^2 - 2s^3
+        states[:, 2:4] = speed_profile[:, None] * d[None, :]
+        states[:, :2] = np.asarray(sc.start)[None, :] + (3 * s ** 2 - 2 * s ** 3)[:, None] * d[None, :]
+    if controls is None:
+        controls = _default_controls(problem)
+    return problem.nlp.pack(states, np.broadcast_to(controls, (N, problem.nlp.nu)), t_f)
+
+
+def _default_controls(problem):
+    sc = problem.scenario
+    relaxation = getattr(problem, "relaxation", None)
+    if relaxation is not None:  # the middle of the convexified set, no drag
+        return np.array(list(relaxation.center) + [0.0] * (len(relaxation.controls) - 2), float)
+    lbu, ubu = sc.vehicle.control_bounds(sc.wind)
+    out = []
+    for lo, hi in zip(lbu, ubu):
+        if math.isfinite(lo) and math.isfinite(hi):
+            out.append(0.5 * (lo + hi) if lo < 0 < hi or lo >= 0 else 0.5 * (lo + hi))
+        else:
+            out.append(0.0)
+    if hasattr(sc.vehicle, "speed"):  # heading boat: head for the goal
+        out[0] = math.atan2(sc.goal[1] - sc.start[1], sc.goal[0] - sc.start[0])
+    if sc.vehicle.kind == "sailboat":
+        out[1] = lbu[1]  # no drag
+    if sc.vehicle.kind == "motorboat":
+        out = [0.0, 0.0]
+    return np.array(out, float)
+
+
+def guesses(problem: OCPProblem, count: int) -> list[tuple[str, np.ndarray]]:
+    """``count`` initial guesses for ``problem``, the default one first: straight
+    rest-to-rest lines with final times around the heuristic guess and, for a
+    sail, sail angles spread over its range (with and without drag)."""
+    sc = problem.scenario
+    t0 = _t_guess(problem)
+    base = _default_controls(problem)
+    lbu, ubu = sc.vehicle.control_bounds(sc.wind)
+    sail = sc.vehicle.kind in ("sailboat", "sailboat_kinematic")
+    factors = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)
+    fractions = (0.15, 0.5, 0.85, 0.3, 0.7)
+    out = []
+    k = 0
+    while len(out) < count:
+        f = factors[k % len(factors)]
+        u = base.copy()
+        label = f"line T={t0 * f:.3g}s"
+        if sail:
+            frac = fractions[k % len(fractions)]
+            u[0] = lbu[0] + frac * (ubu[0] - lbu[0])
+            if sc.vehicle.kind == "sailboat":
+                u[1] = ubu[1] if k % 2 == 0 else lbu[1]
+            label += f" sail={math.degrees(u[0]):.0f}deg"
+        out.append((label, line_guess(problem, t0 * f, u)))
+        k += 1
+    return out
+
+
+def interpolate_solution(sol: Solution, nodes: int):
+    """A solution on another grid: states linearly, controls piecewise constant."""
+    n = len(sol.controls)
+    tc = np.linspace(0.0, sol.t_f, n + 1)
+    tf = np.linspace(0.0, sol.t_f, nodes + 1)
+    states = np.array([np.interp(tf, tc, sol.states[:, i]) for i in range(sol.states.shape[1])]).T
+    mid = 0.5 * (tf[:-1] + tf[1:])
+    idx = np.minimum((mid / (sol.t_f / n)).astype(int), n - 1)
+    return states, sol.controls[idx], sol.t_f
+
+
+# ---------------------------------------------------------------- solving
+
+#: multi-start: guesses are solved on a grid of at most this many intervals, and
+#: this many of the best coarse optima are refined on the full grid
+COARSE_NODES = 8
+REFINE = 2
+
+
+def coarse_problem(problem: OCPProblem) -> OCPProblem:
+    """The same OCP on a coarse grid (same integration step length), built once.
+
+    Coarse grids have far fewer local optima: the fine grid's extra ones are
+    isolated intervals where the sail luffs at its bound.  Refining the best
+    coarse optima is how the default solve finds the best fine optimum.
+    """
+    if getattr(problem, "_coarse", None) is None:
+        s = problem.settings
+        nodes = max(6, min(COARSE_NODES, s.nodes // 3))
+        substeps = max(1, math.ceil(s.substeps * s.nodes / nodes))
+        problem._coarse = build_ocp(problem.scenario, nodes=nodes, substeps=substeps)
+    return problem._coarse
+
+
+def relaxed_problem(problem: OCPProblem) -> OCPProblem | None:
+    """The OCP over the convexified control set (built once), or None."""
+    if getattr(problem, "_relaxed", None) is None:
+        sc = problem.scenario
+        if sc.vehicle.relaxation(sc.wind) is None:
+            return None
+        s = problem.settings
+        # SQP needs a good start itself, so IPOPT solves its seed
+        seed_solver = "ipopt" if s.solver == "sqpmethod" else s.solver
+        problem._relaxed = build_ocp(sc, relaxed=True, nodes=s.nodes, substeps=s.substeps,
+                                     discretization=s.discretization, solver=seed_solver)
+    return problem._relaxed
+
+
+def strategy(problem: OCPProblem) -> str:
+    """The initial-guess strategy: ``ocp.initial_guess``, with "auto" meaning
+    "relaxed" for vehicles with a control relaxation and "line" otherwise."""
+    choice = problem.settings.initial_guess
+    if choice == "auto":
+        sc = problem.scenario
+        return "relaxed" if sc.vehicle.relaxation(sc.wind) is not None else "line"
+    return choice
+
+
+def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=None, warm=False):
+    """Solve from ``w0`` (and duals ``lam`` = (lam_w, lam_g)), or by the problem's
+    initial-guess strategy; returns (best Solution, list of all Solutions).
+
+    - "relaxed": ``starts`` straight-line guesses (final times spread about the
+      heuristic) solve the convexified OCP; its best optimum, mapped back to the
+      vehicle's controls, seeds the original OCP.  The relaxed problem has far
+      fewer local optima, and its optimum lies on the original control set.
+    - "line": ``starts = 1`` is one cold solve from the default straight-line
+      guess; more starts are solved on a coarse grid and the ``REFINE`` best
+      coarse optima are refined on the full grid.
+    - "apf": the APF rollout, resampled onto the grid, seeds one solve.
+    """
+    p = problem.parameters()
+    if w0 is not None:
+        lam_w, lam_g = lam if lam is not None else (None, None)
+        sol = problem.nlp.solve(p, w0, lam_w, lam_g, warm=warm)
+        sol.extra["guess"] = "given"
+        return sol, [sol]
+    n = problem.settings.starts if starts is None else starts
+    how = strategy(problem)
+    if how == "relaxed":
+        relaxed = relaxed_problem(problem)
+        sols = []
+        for label, guess in guesses(relaxed, n):
+            sol = relaxed.nlp.solve(p, guess)
+            sol.extra["guess"] = f"relaxed: {label}"
+            sols.append(sol)
+        best = _best(sols)
+        controls = problem.scenario.vehicle.relaxation(problem.scenario.wind).to_controls(best.controls)
+        sol = problem.nlp.solve(p, problem.nlp.pack(best.states, controls, best.t_f))
+        sol.extra["guess"] = f"from the relaxed optimum (t_f {best.t_f:.4f})"
+        sols.append(sol)
+        if sol.success or not best.success:
+            return sol, sols
+        how, n = "line", max(n, 2)  # the mapped seed failed: fall back to multi-start
+    if how == "apf":
+        sol = problem.nlp.solve(p, apf_guess(problem))
+        sol.extra["guess"] = "APF rollout"
+        return sol, [sol]
+    if n == 1 or problem.nodes <= 10:
+        sols = []
+        for label, guess in guesses(problem, n):
+            sol = problem.nlp.solve(p, guess)
+            sol.extra["guess"] = label
+            sols.append(sol)
+        return _best(sols), sols
+    coarse = coarse_problem(problem)
+    sols = []
+    for label, guess in guesses(coarse, n):
+        sol = coarse.nlp.solve(p, guess)
+        sol.extra["guess"] = f"coarse N={coarse.nodes}: {label}"
+        sols.append(sol)
+    ranked = sorted((s for s in sols if s.success), key=lambda s: s.t_f) or sols
+    refined = []
+    for s in ranked[:REFINE]:
+        sol = problem.nlp.solve(p, problem.nlp.pack(*interpolate_solution(s, problem.nodes)))
+        sol.extra["guess"] = f"refined from {s.extra['guess']} (t_f {s.t_f:.4f})"
+        refined.append(sol)
+    return _best(refined), sols + refined
+
+
+def apf_guess(problem: OCPProblem) -> np.ndarray:
+    """The baseline APF's closed-loop rollout (in the planner's current), resampled
+    onto the OCP grid: positions and velocities at the nodes, controls held."""
+    from .guidance.apf import APFGuidance
+    from .simulate import simulate
+    planner = problem.planner
+    law = APFGuidance(problem.model)
+    roll = simulate(planner, law, problem.scenario.apf.dt)
+    N = problem.nodes
+    T = float(roll.t[-1])
+    tn = np.linspace(0.0, T, N + 1)
+    states = np.array([np.interp(tn, roll.t, roll.states[:, i]) for i in range(roll.states.shape[1])]).T
+    states[-1] = goal_state(problem.scenario)
+    mid = 0.5 * (tn[:-1] + tn[1:])
+    idx = np.minimum(np.searchsorted(roll.t, mid) - 1, len(roll.controls) - 1).clip(0)
+    lbu, ubu = problem.nlp.lbw[problem.nlp._u_index[0].start:problem.nlp._u_index[0].stop], \
+        problem.nlp.ubw[problem.nlp._u_index[0].start:problem.nlp._u_index[0].stop]
+    controls = np.clip(roll.controls[idx], lbu, ubu)
+    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
+
+
+def _best(sols):
+    ok = [s for s in sols if s.success]
+    return min(ok, key=lambda s: s.t_f) if ok else min(sols, key=lambda s: s.max_violation)
+
+
+def propagate(model: Model, x0, controls, t_f, substeps=CHECK_SUBSTEPS, step=None):
+    """Apply the piecewise-constant controls open loop to the true plant (or to ``step``)."""
+    N = len(controls)
+    dt = t_f / N
+    if step is None:
+        step = step_function(model.dynamics, substeps, "check_rk4")
+    return rollout(step, x0, controls, dt)
+
+
+def run_ocp(scenario, progress=None, starts=None, **options) -> "Result":
+    """``solve(scenario, "ocp")``: build once, multi-start, and report the best optimum."""
+    if options:
+        raise ScenarioError(f"unknown option(s) for method ocp: {', '.join(sorted(options))}", source="<python>")
+    problem = build_ocp(scenario)
+    best, sols = solve_problem(problem, starts=starts)
+    return ocp_result(problem, best, sols)
+
+
+def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
+    sc, settings, model = problem.scenario, problem.settings, problem.model
+    N = problem.nodes
+    t = np.linspace(0.0, best.t_f, N + 1)
+    x0 = initial_state(sc)
+    truth = propagate(model, x0, best.controls, best.t_f)
+    goal = goal_state(sc)
+    check = {"final_state": truth[-1].tolist(),
+             "position_error": float(np.linalg.norm(truth[-1][:2] - goal[:2])),
+             "integrator": f"RK4, {CHECK_SUBSTEPS} substeps per interval, true current"}
+    if sc.vehicle.has_velocity_state:
+        check["velocity_error"] = float(np.linalg.norm(truth[-1][2:4] - goal[2:4]))
+    knows = settings.knowledge_scale
+    if not best.success:
+        status = "infeasible" if "nfeasible" in best.return_status else "not_converged"
+        message = f"solver: {best.return_status}"
+    else:
+        status, message = None, ""
+    if knows == 1.0 and settings.discretization == "rk4":
+        states = best.states  # the plan is the trajectory
+        status = status or "converged"
+        message = message or f"solver: {best.return_status}"
+    else:
+        states = truth  # what happens in the true stream when the plan is applied open loop
+        if settings.discretization == "thesis" and knows == 1.0:
+            states = best.states
+            status = status or "converged"
+            message = message or f"solver: {best.return_status}; the thesis discretization ignores sandbars"
+        else:
+            t, states = _clip_at_line(sc, t, truth)
+    n_ctrl = len(best.controls)
+    control_t = np.linspace(0.0, best.t_f, n_ctrl + 1)
+    extra = {"open_loop_check": check,
+             "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
+             "starts": [{"guess": s.extra.get("guess", "given"), "t_f": s.t_f, "success": s.success,
+                         "iterations": s.iterations, "solve_s": s.solve_s, "status": s.return_status}
+                        for s in sols],
+             "solver": settings.solver}
+    from dataclasses import asdict
+    solve_s = sum(s.solve_s for s in sols)
+    res = build_result("ocp", model, t, states, best.controls, control_t, build_s=problem.build_s,
+                       solve_s=solve_s, step_times=[], iterations=sum(s.iterations for s in sols),
+                       ended="plan", settings={"ocp": asdict(settings)}, extra=extra, status=status,
+                       message=message)
+    res.compute.steps = len(sols)
+    res.compute.per_step_median_s = float(np.median([s.solve_s for s in sols]))
+    res.compute.per_step_max_s = float(np.max([s.solve_s for s in sols]))
+    return res
+
+
+def _clip_at_line(sc, t, states):
+    """End an open-loop trajectory where it first reaches the finish line."""
+    if sc.mission.finish != "line":
+        return t, states
+    gy = sc.goal[1]
+    sign = 1.0 if gy >= sc.start[1] else -1.0
+    for k in range(1, len(states)):
+        if sign * (states[k][1] - gy) >= 0:
+            y0, y1 = states[k - 1][1], states[k][1]
+            s = 1.0 if y1 == y0 else (gy - y0) / (y1 - y0)
+            s = min(max(s, 0.0), 1.0)
+            st = states[:k + 1].copy()
+            st[-1] = states[k - 1] + s * (states[k] - states[k - 1])
+            tt = t[:k + 1].copy()
+            tt[-1] = t[k - 1] + s * (t[k] - t[k - 1])
+            return tt, st
+    return t, states
