@@ -103,6 +103,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a failure inside a solver or a bug: say so, briefly
+        if os.environ.get("APF_OCP_DEBUG"):
+            raise
+        print(f"failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
+              "(set APF_OCP_DEBUG=1 for the traceback)", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,6 +13,7 @@ from typing import Callable
 
 import casadi as ca
 
+from .checks import _number
 from .errors import ScenarioError
 from .expressions import parse_expression
 
@@ -37,6 +38,10 @@ class ParabolicStream(Field):
     width: float
     u_max: float
 
+    def __post_init__(self):
+        _number(self.width, "stream.width", positive=True)
+        _number(self.u_max, "stream.u_max", nonnegative=True)
+
     def velocity(self, x, y):
         return 4.0 * self.u_max * y * (self.width - y) / self.width ** 2, 0.0 * y
 
@@ -53,6 +58,12 @@ class Sandbar(Field):
     sigma_y: float
     u_max: float
 
+    def __post_init__(self):
+        for name in ("xc", "yc", "u_max"):
+            _number(getattr(self, name), f"stream.sandbars.{name}")
+        _number(self.sigma_x, "stream.sandbars.sigma_x", positive=True)
+        _number(self.sigma_y, "stream.sandbars.sigma_y", positive=True)
+
     def velocity(self, x, y):
         arg = (x - self.xc) ** 2 / (2 * self.sigma_x ** 2) + (y - self.yc) ** 2 / (2 * self.sigma_y ** 2)
         return self.u_max * ca.exp(-arg), 0.0 * y
@@ -64,6 +75,10 @@ class Uniform(Field):
     u: float = 0.0
     v: float = 0.0
 
+    def __post_init__(self):
+        _number(self.u, "stream.u")
+        _number(self.v, "stream.v")
+
     def velocity(self, x, y):
         return self.u + 0.0 * y, self.v + 0.0 * x
 
@@ -73,6 +88,10 @@ class LinearShear(Field):
     """Linear shear along +x: U = u0 + rate * y  [u0 in m/s, rate in 1/s]."""
     u0: float = 0.0
     rate: float = 0.0
+
+    def __post_init__(self):
+        _number(self.u0, "stream.u0")
+        _number(self.rate, "stream.rate")
 
     def velocity(self, x, y):
         return self.u0 + self.rate * y, 0.0 * x
@@ -98,6 +117,10 @@ class UserField(Field):
                                 "current") from None
         if not isinstance(out, (tuple, list)) or len(out) != 2:
             raise ScenarioError("user current callable must return a pair (u, v)", "current")
+        for part in out:
+            if isinstance(part, float) and math.isnan(part):
+                raise ScenarioError("user current callable returned NaN on CasADi symbols: use casadi "
+                                    "functions (casadi.sin, ...), not math or numpy", "current")
         return out[0], out[1]
 
 
@@ -152,6 +175,10 @@ class Wind:
     """
     speed: float = 0.0
     direction_deg: float = 0.0
+
+    def __post_init__(self):
+        _number(self.speed, "wind.speed", nonnegative=True)
+        _number(self.direction_deg, "wind.direction_deg")
 
     @property
     def direction(self) -> float:

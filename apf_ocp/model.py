@@ -15,9 +15,10 @@ import casadi as ca
 from .fields import ScaledField
 from .scenario import Scenario
 
-#: RK4 substeps per call of ``step``: dt = 0.5 s keeps the error below 1e-9 m
-#: on the thesis cases (tested against CVODES in tests/test_model.py).
-RK4_SUBSTEPS = 4
+#: RK4 substeps per call of ``step``: on the Table 3.1 field the error against a
+#: tight integrator is below 1e-10 m at dt = 0.1 s and about 1e-7 m at dt = 0.5 s,
+#: far below the reported digits (tests/test_model.py checks it).
+RK4_SUBSTEPS = 8
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
+from .checks import _number
+
 
 def _as_matrix(Q) -> ca.DM:
     return ca.DM(Q) if not isinstance(Q, (int, float)) else ca.DM.eye(2) * float(Q)
@@ -102,6 +104,10 @@ class EllipseRepulsive(Potential):
     Q: tuple = ((0.002, 0.0), (0.0, 0.002))
     about_origin: bool = False
 
+    def __post_init__(self):
+        _number(self.radius, "obstacles.radius", positive=True)
+        _number(self.mu, "obstacles.mu", nonnegative=True)
+
     def value(self, p, goal):
         c = ca.DM([self.xc, self.yc])
         d = ca.sumsqr(p - c) / self.radius ** 2
@@ -122,6 +128,9 @@ class ExponentialRepulsive(Potential):
     N: tuple = ((1.0, 0.0), (0.0, 1.0))
     sigma: float = 100.0
 
+    def __post_init__(self):
+        _number(self.sigma, "obstacles.sigma", positive=True)
+
     def value(self, p, goal):
         r = p - ca.DM([self.xc, self.yc])
         return self.lam * ca.exp(-ca.mtimes([r.T, _as_matrix(self.N), r]) / self.sigma)
@@ -138,6 +147,9 @@ class InverseDistanceRepulsive(Potential):
     yc: float
     lam: float = 1.0
     eps: float = 0.0
+
+    def __post_init__(self):
+        _number(self.eps, "obstacles.eps", nonnegative=True)
 
     def value(self, p, goal):
         r = p - ca.DM([self.xc, self.yc])

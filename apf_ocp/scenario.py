@@ -24,76 +24,7 @@ from . import potentials as P
 from .errors import ScenarioError
 from .vehicles import INF, VEHICLE_TYPES, HeadingBoat, KinematicSailboat, Motorboat, Sailboat, Vehicle
 
-# ---------------------------------------------------------------- value checks
-
-
-def _number(value, key, *, positive=False, nonnegative=False, allow_inf=False, lo=None, hi=None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"expected a number, got {type(value).__name__} {value!r}", key)
-    value = float(value)
-    if math.isnan(value) or (math.isinf(value) and not allow_inf):
-        raise ScenarioError(f"expected a finite number, got {value!r}", key)
-    if positive and not value > 0:
-        raise ScenarioError(f"must be positive, got {value:g}", key)
-    if nonnegative and value < 0:
-        raise ScenarioError(f"must not be negative, got {value:g}", key)
-    if lo is not None and value < lo:
-        raise ScenarioError(f"must be at least {lo:g}, got {value:g}", key)
-    if hi is not None and value > hi:
-        raise ScenarioError(f"must be at most {hi:g}, got {value:g}", key)
-    return value
-
-
-def _vector2(value, key) -> tuple[float, float]:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise ScenarioError(f"expected a pair [x, y], got {value!r}", key)
-    return (_number(value[0], f"{key}[0]"), _number(value[1], f"{key}[1]"))
-
-
-def _matrix2(value, key, *, psd=True) -> tuple:
-    """A 2x2 matrix, or a number meaning that times the identity."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        v = _number(value, key, nonnegative=psd)
-        return ((v, 0.0), (0.0, v))
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise ScenarioError(f"expected a 2x2 matrix [[a, b], [c, d]] or a number, got {value!r}", key)
-    rows = tuple(_vector2(row, f"{key}[{i}]") for i, row in enumerate(value))
-    if psd:
-        (a, b), (c, d) = rows
-        if abs(b - c) > 1e-12 * max(1.0, abs(b), abs(c)):
-            raise ScenarioError("must be symmetric", key)
-        if a < 0 or d < 0 or a * d - b * c < -1e-15:
-            raise ScenarioError("must be positive semidefinite", key)
-    return rows
-
-
-def _boolean(value, key) -> bool:
-    if not isinstance(value, bool):
-        raise ScenarioError(f"expected true or false, got {value!r}", key)
-    return value
-
-
-def _choice(value, key, choices) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"expected one of {', '.join(choices)}, got {value!r}", key)
-    if value not in choices:
-        hint = difflib.get_close_matches(value, choices, n=1)
-        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-        raise ScenarioError(f"unknown value {value!r}; choose one of {', '.join(choices)}{extra}", key)
-    return value
-
-
-def _string(value, key) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"expected a string, got {type(value).__name__} {value!r}", key)
-    return value
-
-
-def _knowledge(value, key) -> float:
-    """Planner knowledge of the current: "full" (1), "none" (0), or a scale factor."""
-    if isinstance(value, str):
-        return {"full": 1.0, "none": 0.0}[_choice(value, key, ("full", "none"))]
-    return _number(value, key, nonnegative=True, hi=10.0)
+from .checks import _boolean, _choice, _knowledge, _matrix2, _number, _string, _vector2  # noqa: E402
 
 
 # ---------------------------------------------------------------- settings
@@ -304,7 +235,7 @@ class Scenario:
                 raise ScenarioError("a sailboat needs a [wind] section", "wind")
             set_(self, "obstacles", tuple(self.obstacles))
             for i, obstacle in enumerate(self.obstacles):
-                if not isinstance(obstacle, P.Potential):
+                if not isinstance(obstacle, tuple(P.REPULSIVE_TYPES.values())):
                     raise ScenarioError("must be a repulsive potential from apf_ocp.potentials", f"obstacles[{i}]")
             set_(self, "apf", self.apf if self.apf is not None else APFSettings())
             set_(self, "mission", self.mission if self.mission is not None else Mission())
@@ -326,6 +257,9 @@ class Scenario:
             set_(self, "width", width)
             if self.start == self.goal:
                 raise ScenarioError("start and goal are the same point", "mission.goal")
+            if self.mission.finish == "line" and self.start[1] == self.goal[1]:
+                raise ScenarioError('finish = "line" needs the goal at another y than the start; '
+                                    'use finish = "goal"', "mission.finish")
         except ScenarioError as err:
             raise err.located(self.source) from None
 
@@ -477,8 +411,11 @@ def _read_obstacles(items, apf_Q) -> tuple:
         xc = _number(t.get("xc", required=True), t.key("xc"))
         yc = _number(t.get("yc", required=True), t.key("yc"))
         if kind == "ellipse":
+            radius = _number(t.get("radius", required=True), t.key("radius"), nonnegative=True)
+            if radius == 0:  # the Listings switch an obstacle off with radius 0
+                continue
             out.append(P.EllipseRepulsive(
-                xc, yc, _number(t.get("radius", required=True), t.key("radius"), positive=True),
+                xc, yc, radius,
                 mu=_number(t.get("mu", 0.2), t.key("mu"), nonnegative=True), Q=apf_Q,
                 about_origin=_boolean(t.get("about_origin", False), t.key("about_origin"))))
         elif kind == "exponential":

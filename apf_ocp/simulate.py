@@ -80,7 +80,7 @@ def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = No
             progress(t + dt, t_max)
         if mission.finish == "line":
             if _crossed(mission, start_y, goal_y, x[1]):
-                _clip_to_line(ts, xs, goal_y)
+                _end_on_line(model, ts, xs, u, goal_y)
                 ended = "finish_line"
                 break
         else:
@@ -95,14 +95,29 @@ def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = No
                    ended, step_times, commanded)
 
 
-def _clip_to_line(ts, xs, goal_y):
-    """If the last interval passed the finish line, end it on the line (linear
-    interpolation within the interval), so t_f does not depend on the step length."""
-    y0, y1 = xs[-2][1], xs[-1][1]
-    if (y1 - goal_y) * (y0 - goal_y) < 0:
-        s = (goal_y - y0) / (y1 - y0)
-        xs[-1] = xs[-2] + s * (xs[-1] - xs[-2])
-        ts[-1] = ts[-2] + s * (ts[-1] - ts[-2])
+def _end_on_line(model, ts, xs, u, goal_y):
+    """If the last interval passed the finish line, end it on the line: integrate
+    that interval again for the fraction of dt that reaches y = goal_y (a few
+    safeguarded secant steps on the plant), so t_f does not depend on dt."""
+    x0, dt = xs[-2], ts[-1] - ts[-2]
+    f0, f1 = x0[1] - goal_y, xs[-1][1] - goal_y
+    if f0 * f1 >= 0:
+        return
+    lo, hi, flo, fhi = 0.0, dt, f0, f1
+    for _ in range(60):
+        h = hi - fhi * (hi - lo) / (fhi - flo)
+        if not lo < h < hi:
+            h = 0.5 * (lo + hi)
+        xh = np.asarray(model.step(x0, u, h)).ravel()
+        fh = xh[1] - goal_y
+        if abs(fh) < 1e-12 or hi - lo < 1e-14:
+            break
+        if fh * flo < 0:
+            hi, fhi = h, fh
+        else:
+            lo, flo = h, fh
+    xs[-1] = xh
+    ts[-1] = ts[-2] + h
 
 
 def initial_state(scenario) -> np.ndarray:

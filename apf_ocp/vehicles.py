@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .checks import _number
 from .fields import Wind
 
 INF = math.inf
@@ -122,6 +123,9 @@ class Motorboat(Vehicle):
     """
     accel_max: float = INF
     kind = "motorboat"
+
+    def __post_init__(self):
+        _number(self.accel_max, "vehicle.accel_max", positive=True, allow_inf=True)
     states = ("x", "y", "vx", "vy")
     controls = ("accel_x", "accel_y")
     control_report = (("accel_x", 1.0, "m/s^2"), ("accel_y", 1.0, "m/s^2"))
@@ -158,6 +162,10 @@ class Sailboat(Vehicle):
     drag_max: float = 2.0
     sail_half_range_deg: float = 90.0
     kind = "sailboat"
+
+    def __post_init__(self):
+        _number(self.drag_max, "vehicle.drag_max", nonnegative=True)
+        _number(self.sail_half_range_deg, "vehicle.sail_half_range_deg", positive=True, hi=180.0)
     states = ("x", "y", "vx", "vy")
     controls = ("sail_angle", "drag_y")
     control_report = (("sail_angle_deg", 180.0 / math.pi, "deg"), ("drag_y", 1.0, "m/s^2"))
@@ -204,6 +212,9 @@ class KinematicSailboat(Vehicle):
     """First-order sailboat of Eq. 3.7: velocity = current + W cos(theta - beta) Psi."""
     sail_half_range_deg: float = 90.0
     kind = "sailboat_kinematic"
+
+    def __post_init__(self):
+        _number(self.sail_half_range_deg, "vehicle.sail_half_range_deg", positive=True, hi=180.0)
     states = ("x", "y")
     controls = ("sail_angle",)
     control_report = (("sail_angle_deg", 180.0 / math.pi, "deg"),)
@@ -245,6 +256,9 @@ class HeadingBoat(Vehicle):
     """
     speed: float = 1.0
     kind = "heading_boat"
+
+    def __post_init__(self):
+        _number(self.speed, "vehicle.speed", positive=True)
     states = ("x", "y")
     controls = ("heading",)
     control_report = (("heading_deg", 180.0 / math.pi, "deg"),)

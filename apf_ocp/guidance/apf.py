@@ -63,12 +63,12 @@ class APFGuidance:
         self.model = model
         self.scenario = model.scenario
         self.dt = self.scenario.apf.dt
-        self.delta_v = _apf_delta_v_function(model)
         vehicle = self.scenario.vehicle
         if not isinstance(vehicle, (Motorboat, Sailboat)):
             from ..errors import ScenarioError
             raise ScenarioError(f"the APF law needs a vehicle with a velocity state (motorboat or sailboat), "
                                 f"not {vehicle.kind}", "vehicle.type", self.scenario.source)
+        self.delta_v = _apf_delta_v_function(model)
         self.sail = SailInversion(model) if isinstance(vehicle, Sailboat) else None
         self.counters = {"steps": 0, "threshold_holds": 0, "saturated": 0}
         if self.sail is not None:
@@ -124,6 +124,7 @@ class SailInversion:
             lo[1] = hi[1] = 0.0
         self.lo, self.hi = np.array(lo, float), np.array(hi, float)
         self.fn = self._newton_function(model)
+        self.relaxation = sc.vehicle.relaxation(sc.wind)
         self.previous = None
 
     def _newton_function(self, model):
@@ -149,12 +150,40 @@ class SailInversion:
         return ca.Function("sail_gauss_newton", [x, target, dt, u0], [u, ca.norm_2(res)],
                            ["x", "target", "dt", "u0"], ["u", "residual"])
 
+    def _drags_on_circle(self, accel):
+        """Drags D in [0, drag_max] that put the push p = a + (0, D) on the wind's
+        push circle |p - c| = W/2, i.e. |p|^2 = W p.(cos beta, sin beta): the roots
+        of a quadratic in D (just D = 0 without drag)."""
+        if not self.use_drag:
+            return [0.0]
+        c = np.asarray(self.relaxation.center)
+        ax, ay = accel
+        # |p - c|^2 - r^2 = D^2 + 2 D (ay - cy) + (ax - cx)^2 + (ay - cy)^2 - r^2
+        b = 2.0 * (ay - c[1])
+        q = (ax - c[0]) ** 2 + (ay - c[1]) ** 2 - self.relaxation.radius ** 2
+        disc = b * b - 4.0 * q
+        out = [0.0, 0.5 * self.hi[1]]
+        if disc >= 0:
+            for root in ((-b - math.sqrt(disc)) / 2.0, (-b + math.sqrt(disc)) / 2.0):
+                if 0.0 <= root <= self.hi[1]:
+                    out.append(root)
+        return out
+
     def solve(self, x, dv, dt):
         """(u, solved, iterations) for the commanded delta-v ``dv`` from state ``x``."""
         v_new = x[2:4] + dv
         target = v_new if self.mode == "thesis" else dv
         fallback = np.array([_wrap_into(math.atan2(v_new[1], v_new[0]), self.lo[0], self.hi[0]), 0.0])
         starts = [fallback] + ([self.previous] if self.previous is not None else [])
+        if self.relaxation is not None:
+            # the exact inverse where the push is reachable: the push circle's polar angle
+            accel = np.asarray(target, float) / dt
+            for drag in self._drags_on_circle(accel):
+                push = accel + np.array([0.0, drag])
+                starts.insert(0, np.array([float(self.relaxation.to_controls([[push[0], push[1], drag]])[0, 0]),
+                                           drag]))
+        starts.append(0.5 * (np.where(np.isfinite(self.lo), self.lo, 0) + np.where(np.isfinite(self.hi),
+                                                                                   self.hi, 0)))
         tol = self.TOL * (1.0 + float(np.linalg.norm(target)))
         best, best_res = fallback, math.inf
         for k, u0 in enumerate(starts, 1):

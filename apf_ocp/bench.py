@@ -1,0 +1,114 @@
+"""Benchmarks: repeated runs, medians, build time apart from solve time.
+
+``apf-ocp bench`` runs :func:`run_suite`; ``benchmarks/ocp_vs_thesis.py`` adds
+the peers (the thesis's SLSQP method, rockit).  Timing belongs here, never in
+unit tests: machines are shared and noisy, so every figure is a median over
+repeats and says how many.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+
+def timed(fn, repeats: int):
+    """Call ``fn()`` ``repeats`` times; returns (last value, stats dict of seconds)."""
+    times, value = [], None
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        value = fn()
+        times.append(time.perf_counter() - tic)
+    return value, {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
+                   "repeats": repeats}
+
+
+def bench_ocp(scenario, repeats: int = 5) -> dict:
+    """Build, one cold solve from the default guess (starts = 1), the default solve
+    (its search for the best optimum included) and a warm start from the optimum."""
+    from .ocp import build_ocp, solve_problem
+    problem, build = timed(lambda: build_ocp(scenario), 1)
+    solve_problem(problem, starts=1)  # builds the seeding NLP once, outside the timings
+    (single, _), t_single = timed(lambda: solve_problem(problem, starts=1), repeats)
+    (best, sols), t_default = timed(lambda: solve_problem(problem), repeats)
+    warm_args = dict(w0=best.w, lam=(best.lam_w, best.lam_g), warm=True)
+    solve_problem(problem, **warm_args)
+    (warm, _), t_warm = timed(lambda: solve_problem(problem, **warm_args), repeats)
+    return {"nodes": problem.nodes, "solver": problem.settings.solver,
+            "discretization": problem.settings.discretization,
+            "build_s": build["median_s"] + _seed_build_s(problem),
+            "single_start": {"t_f": single.t_f, "success": single.success, **t_single},
+            "default": {"t_f": best.t_f, "success": best.success, "solves": len(sols), **t_default},
+            "warm": {"t_f": warm.t_f, "iterations": warm.iterations, **t_warm}}
+
+
+def _seed_build_s(problem) -> float:
+    """Build time of the NLPs the default solve adds (relaxed seed, coarse grid)."""
+    return sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
+
+
+def bench_apf(scenario, repeats: int = 3) -> dict:
+    """Per-step compute of the APF law (median and max over the run), run time."""
+    from .api import solve
+    results = [solve(scenario, "apf") for _ in range(repeats)]
+    med = statistics.median(r.compute.per_step_median_s for r in results)
+    return {"per_step_median_s": med, "per_step_max_s": max(r.compute.per_step_max_s for r in results),
+            "steps": results[-1].compute.steps, "solve_s": statistics.median(r.compute.solve_s for r in results),
+            "build_s": statistics.median(r.compute.build_s for r in results), "repeats": repeats}
+
+
+def scaling(scenario, nodes=(25, 50, 100, 200, 400), repeats: int = 3) -> dict:
+    """Solve time (starts = 1) against nodes, and the log-log slope (1 = linear)."""
+    from .ocp import build_ocp, solve_problem
+    rows = []
+    for n in nodes:
+        problem = build_ocp(scenario, nodes=n)
+        solve_problem(problem, starts=1)
+        (sol, _), t = timed(lambda: solve_problem(problem, starts=1), repeats)
+        its = sol.iterations
+        rows.append({"nodes": n, "t_f": sol.t_f, "success": sol.success, "solve_s": t["median_s"],
+                     "iterations": its, "build_s": problem.build_s})
+    x = np.log([r["nodes"] for r in rows])
+    slope = float(np.polyfit(x, np.log([r["solve_s"] for r in rows]), 1)[0])
+    return {"rows": rows, "loglog_slope": slope}
+
+
+def run_suite(quick: bool = False, log=print) -> dict:
+    """Our own timings on the thesis cases (no peers): the OCP (full model and the
+    thesis discretization) and the APF."""
+    from .report import problem_path
+    from .scenario import load_scenario
+    repeats = 3 if quick else 7
+    sail = problem_path("thesis/sailboat_table_3_1.toml")
+    out = {"repeats": repeats}
+    log("bench: OCP, Table 3.1, full model")
+    out["ocp_full"] = bench_ocp(load_scenario(sail), repeats)
+    log("bench: OCP, Table 3.1, thesis discretization")
+    out["ocp_thesis"] = bench_ocp(load_scenario(sail, ["ocp.discretization=thesis"]), repeats)
+    log("bench: APF, sailboat and motorboat")
+    out["apf_sailboat"] = bench_apf(load_scenario(sail), repeats)
+    out["apf_motorboat"] = bench_apf(load_scenario(problem_path("thesis/motorboat.toml")), repeats)
+    if not quick:
+        log("bench: OCP scaling with nodes")
+        out["ocp_scaling"] = scaling(load_scenario(sail))
+    return out
+
+
+def format_suite(out: dict) -> str:
+    lines = [f"medians over {out['repeats']} repeats"]
+    for key in ("ocp_full", "ocp_thesis"):
+        r = out[key]
+        lines.append(f"{key}: N={r['nodes']} build {r['build_s'] * 1e3:.1f} ms | single start "
+                     f"{r['single_start']['median_s'] * 1e3:.1f} ms (t_f {r['single_start']['t_f']:.4f}) | default "
+                     f"{r['default']['median_s'] * 1e3:.1f} ms (t_f {r['default']['t_f']:.4f}) | warm "
+                     f"{r['warm']['median_s'] * 1e3:.1f} ms ({r['warm']['iterations']} it)")
+    for key in ("apf_sailboat", "apf_motorboat"):
+        r = out[key]
+        lines.append(f"{key}: per step median {r['per_step_median_s'] * 1e6:.0f} us, max "
+                     f"{r['per_step_max_s'] * 1e6:.0f} us over {r['steps']} steps; run {r['solve_s'] * 1e3:.1f} ms")
+    if "ocp_scaling" in out:
+        sc = out["ocp_scaling"]
+        lines.append("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
+                     + f"; log-log slope {sc['loglog_slope']:.2f}")
+    return "\n".join(lines)
