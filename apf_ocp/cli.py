@@ -31,6 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="OUT", help="write the result JSON here (default: print it)")
     s.add_argument("--plot", metavar="OUT.png", help="draw the trajectory over current and potential contours")
     s.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    b = sub.add_parser("bench", help="time the OCP and the APF on the thesis cases (medians, build apart)")
+    b.add_argument("--quick", action="store_true", help="fewer repeats, no scaling study")
+    b.add_argument("--json", metavar="OUT", help="write the timings as JSON here")
     r = sub.add_parser("reproduce", help="every thesis table beside ours, in DIR/report.md")
     r.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     r.add_argument("--quick", action="store_true", help="the fast variant (CI): fewer repeats and cases")
@@ -93,10 +96,23 @@ def cmd_reproduce(args) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args) -> int:
+    import json
+    from .bench import format_suite, run_suite
+    from .results import write_text_atomic
+    if args.json:
+        _check_output_path(args.json, "--json")
+    out = run_suite(quick=args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
+    if args.json:
+        write_text_atomic(args.json, json.dumps(out, indent=1) + "\n")
+    print(format_suite(out))
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"solve": cmd_solve, "reproduce": cmd_reproduce}[args.command](args)
+        return {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench}[args.command](args)
     except ScenarioError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -52,9 +52,40 @@ def _table(header, rows) -> str:
     return "\n".join(lines)
 
 
+def _ocp_runs(ctx: Context) -> dict:
+    """The Table 3.1 OCPs, solved once per report and shared by its sections."""
+    if "ocp" in ctx.results:
+        return ctx.results["ocp"]
+    from .bench import timed
+    from .ocp import build_ocp, ocp_result, solve_problem
+    from .scenario import load_scenario
+    path = problem_path("thesis/sailboat_table_3_1.toml")
+    repeats = 3 if ctx.quick else 7
+    runs = {}
+    for key, overrides in (("full", []), ("thesis", ["ocp.discretization=thesis"]),
+                           ("propagated", ["ocp.knows_current=false"])):
+        ctx.log(f"Table 3.1/3.2: minimum-time OCP ({key})")
+        sc = load_scenario(path, overrides)
+        problem, _ = timed(lambda: build_ocp(sc), 1)
+        (best, sols), t_default = timed(lambda: solve_problem(problem), repeats)
+        (single, single_sols), t_single = timed(lambda: solve_problem(problem, starts=1), repeats)
+        warm_args = dict(w0=best.w, lam=(best.lam_w, best.lam_g), warm=True)
+        (warm, _), t_warm = timed(lambda: solve_problem(problem, **warm_args), repeats)
+        result = ocp_result(problem, best, sols)
+        seed_build = sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
+        runs[key] = {"scenario": sc, "result": result, "best": best, "single": single, "warm": warm,
+                     "single_iterations": sum(x.iterations for x in single_sols),
+                     "t_default": t_default, "t_single": t_single, "t_warm": t_warm,
+                     "build_s": problem.build_s + seed_build, "repeats": repeats}
+    ctx.results["ocp"] = runs
+    return runs
+
+
 def section_table_3_1(ctx: Context) -> str:
+    from .plots import plot_trajectories
     from .scenario import load_scenario
     geo = ctx.tables["table_3_1_geometry"]
+    head = ctx.tables["section_3_1_headline"]
     sc = load_scenario(problem_path("thesis/sailboat_table_3_1.toml"))
     bars = sc.current.parts[1:]
     rows = [["stream width h [m]", _fmt(geo["stream_width_h"], 1), _fmt(sc.width, 1)],
@@ -67,8 +98,41 @@ def section_table_3_1(ctx: Context) -> str:
         rows.append([f"sandbar {i} (xc, yc, sigma_x, sigma_y, U_sbar,max)",
                      ", ".join(f"{tb[k]:g}" for k in ("xc", "yc", "sigma_x", "sigma_y", "u_sbar_max")),
                      ", ".join(f"{getattr(ob, k):g}" for k in ("xc", "yc", "sigma_x", "sigma_y", "u_max"))])
+    geometry = _table(["quantity", "thesis", "ours"], rows)
+    runs = _ocp_runs(ctx)
+    ocp_rows = []
+    for key, label in (("full", "full model (sandbars in the dynamics), RK4"),
+                       ("thesis", "thesis discretization (Listing B.6 step, no sandbars)")):
+        r = runs[key]
+        chk = r["result"].extra["open_loop_check"]
+        ocp_rows.append([label, _fmt(head["ocp_t_f"]), _fmt(r["best"].t_f, 4), str(r["single_iterations"]),
+                         _fmt(head["ocp_solve_time_inaccurate_guess_s"]), f"{r['t_single']['median_s'] * 1e3:.1f} ms",
+                         f"{r['t_default']['median_s'] * 1e3:.1f} ms",
+                         _fmt(head["ocp_solve_time_warm_from_optimum_s"]),
+                         f"{r['t_warm']['median_s'] * 1e3:.1f} ms ({r['warm'].iterations} it)",
+                         f"{r['build_s'] * 1e3:.0f} ms", f"{chk['position_error']:.1e} m"])
+    ocp = _table(["OCP, N = 30", "thesis t_f [s]", "our t_f [s]", "IPOPT iterations (one start: seed + solve)",
+                  "thesis cold solve [s]", "our cold solve, one start", "our default solve (best optimum)",
+                  "thesis warm [s]", "our warm", "our build", "open-loop error on the true plant"], ocp_rows)
+    fig = ctx.figure("fig_3_3_min_time.png")
+    plot_trajectories(runs["full"]["scenario"], [runs["full"]["result"]], fig,
+                      title="Fig. 3.3 analogue: minimum-time trajectory, Table 3.1 geometry",
+                      labels=["OCP (full model)"])
+    notes = (
+        f"Times are medians over {runs['full']['repeats']} solves on this machine, build apart; the thesis's are "
+        "MATLAB fmincon on an i5 1.8 GHz. 'One start' is a cold solve from the default guess "
+        "(`--set ocp.starts=1`): a straight line, seeded through the convexified OCP (the wind's push over the sail "
+        "angle range is a circle; over its disk the OCP has far fewer local optima, and its optimum lies on the "
+        "circle, so it maps back to sail angles exactly). The default solve tries three such guesses. "
+        "The thesis's 16.95 s is its SQP's stopping point on its own discretization, which ignores the sandbars "
+        "inside the dynamics (Listing B.6's x-update has no sandbar term): on that discretization we find "
+        f"{runs['thesis']['best'].t_f:.4f} s, a better local optimum; with the sandbars in the dynamics the "
+        f"minimum is {runs['full']['best'].t_f:.4f} s. The open-loop column applies the returned controls to the "
+        "true plant (RK4, 50 substeps per interval, sandbars on): the full model's plan holds; the thesis "
+        "discretization's does not, because its model is not the stream.")
     return ("## Table 3.1: Problem geometry\n\nThe scenario file `problems/thesis/sailboat_table_3_1.toml` "
-            "against the thesis's table.\n\n" + _table(["quantity", "thesis", "ours"], rows) + "\n")
+            f"against the thesis's table.\n\n{geometry}\n\n### Minimum-time OCP at the Table 3.1 conditions "
+            f"(Section 3.1.1)\n\n{ocp}\n\n{notes}\n\n![Fig. 3.3 analogue](figures/{os.path.basename(fig)})\n")
 
 
 def section_table_3_2(ctx: Context) -> str:
@@ -82,22 +146,23 @@ def section_table_3_2(ctx: Context) -> str:
     apf = solve(sc, "apf")
     sc_dv = load_scenario(path, ["apf.sail_solve=delta_v", "apf.use_drag=true"])
     apf_dv = solve(sc_dv, "apf")
+    runs = _ocp_runs(ctx)
+    ocp, prop = runs["full"]["result"], runs["propagated"]["result"]
     ctx.results["table_3_2_apf"] = apf
     fig = ctx.figure("fig_3_5_apf_sailboat.png")
-    plot_trajectories(sc, [apf, apf_dv], fig, title="Fig. 3.5 analogue: sailboat APF, Table 3.1 geometry",
-                      labels=["APF (Listing B.2)", "APF (delta_v sail solve, drag)"])
+    plot_trajectories(sc, [ocp, apf, apf_dv], fig, title="Fig. 3.5 analogue: sailboat APF and OCP, Table 3.1 geometry",
+                      labels=["OCP", "APF (Listing B.2)", "APF (delta_v sail solve, drag)"])
+    fig6 = ctx.figure("fig_3_6_no_knowledge.png")
+    plot_trajectories(sc, [apf, prop], fig6, title="Fig. 3.6 analogue: APF and the propagated OCP (no knowledge "
+                      "of the stream)", labels=["APF (Listing B.2)", "propagated OCP"])
     head = ctx.tables["section_3_1_headline"]
+    ours = {"OCP": ocp, "APF": apf}
     rows = []
-    ours = {"APF": apf}
     for row in ctx.tables["table_3_2_results_summary"]:
-        key = "APF" if row["method"] == "APF" else None
-        r = ours.get(key) if key else None
+        r = ours.get(row["method"]) or (prop if row["method"].startswith("Propagated") else None)
         rows.append([row["method"], _fmt(row["final_x"], 1), _fmt(row["final_y"], 1), _fmt(row["t_f"]),
-                     _fmt(row["total_run_time_s"]),
-                     _fmt(r.final_state["x"], 1) if r else "not yet (OCP: issue 3)",
-                     _fmt(r.final_state["y"], 1) if r else "–",
-                     _fmt(r.t_f) if r else "–",
-                     _fmt(r.compute.total_s, 3) if r else "–"])
+                     _fmt(row["total_run_time_s"]), _fmt(r.final_state["x"], 1), _fmt(r.final_state["y"], 1),
+                     _fmt(r.t_f), _fmt(r.compute.total_s, 3)])
     rows.append(["APF, sound sail solve (`sail_solve = delta_v`, drag on)", "–", "–", "–", "–",
                  _fmt(apf_dv.final_state["x"], 1), _fmt(apf_dv.final_state["y"], 1), _fmt(apf_dv.t_f),
                  _fmt(apf_dv.compute.total_s, 3)])
@@ -107,7 +172,11 @@ def section_table_3_2(ctx: Context) -> str:
                 f"ours median {apf.compute.per_step_median_s * 1e3:.3f} ms, max "
                 f"{apf.compute.per_step_max_s * 1e3:.3f} ms over {apf.compute.steps} steps "
                 f"(build {apf.compute.build_s:.3f} s apart). Final ground speed at the bank: "
-                f"{apf.final_speed:.1f} m/s (Listing B.2), {apf_dv.final_speed:.1f} m/s (delta_v).")
+                f"{apf.final_speed:.1f} m/s (Listing B.2). Run times: one run, build included; OCP rows are the "
+                "default solve (its search for the best optimum included).")
+    dv_outcome = (f"reaches the far bank at x = {apf_dv.final_state['x']:.1f} m" if apf_dv.final_state["y"] >= 199.8
+                  else f"never reaches the far bank: after {apf_dv.t_f:.0f} s it is at y = "
+                       f"{apf_dv.final_state['y']:.1f} m, {apf_dv.x_distance_from_goal:.0f} m downstream")
     notes = (
         "Why our APF row differs: the thesis tuned its gain for Table 3.2 (\"tuning a time invariant gain\") "
         "and does not print the value; we run Listing B.2 as printed (K = 1, Q = I/500, dt = 0.1 s, sandbars on). "
@@ -115,10 +184,19 @@ def section_table_3_2(ctx: Context) -> str:
         "almost never has a root, so the sail points along the commanded velocity every step "
         f"({apf.counters.get('sail_fallback', 0)} of {apf.counters['steps']} steps fell back here too) and the "
         "undamped Appendix A sailboat keeps accelerating: it reaches the far bank fast, downstream of B and far "
-        "too fast to stop. The `delta_v` row solves for the commanded delta-v instead and, when it is out of "
-        "reach, takes the closest achievable one (what the thesis's text describes).")
+        "too fast to stop. The `delta_v` row solves for the commanded delta-v instead (with drag) and, when it is "
+        "out of reach, takes the closest achievable one: the K = 1 APF then commands about 0.4 m/s through the "
+        f"water, and the boat, which does what it is told, {dv_outcome}. "
+        "The propagated OCP plans with no current (its plan's t_f is the no-current minimum time) and is applied "
+        "open loop to the true stream: the current only acts along x, so it crosses in the plan's time but far "
+        f"downstream, as the thesis found. Our no-current plan takes {prop.extra['plan']['t_f']:.3f} s from every "
+        "start we try (and 14.872 s at 100 nodes, so about that in continuous time); the thesis's 13.29 s is "
+        "faster than that, which we cannot reproduce: the SLSQP port of its method, on its own discretization "
+        "with no current, stops at 15.83 s. Its propagated run may have dropped a terminal constraint; the "
+        "Listings do not include it.")
     return (f"## Table 3.2: Results summary for APF and OCP guidance\n\n{table}\n\n{per_step}\n\n{notes}\n\n"
-            f"![Fig. 3.5 analogue](figures/{os.path.basename(fig)})\n")
+            f"![Fig. 3.5 analogue](figures/{os.path.basename(fig)})\n\n"
+            f"![Fig. 3.6 analogue](figures/{os.path.basename(fig6)})\n")
 
 
 SECTIONS = [section_table_3_1, section_table_3_2]
