@@ -23,8 +23,13 @@ def _ocp(scenario, **options):
     return run_ocp(scenario, **options)
 
 
+def _continuous(scenario, **options):
+    from .guidance.continuous import run_continuous
+    return run_continuous(scenario, **options)
+
+
 #: method name -> callable(scenario, **options) -> Result
-METHODS = {"apf": _apf, "ocp": _ocp}
+METHODS = {"apf": _apf, "ocp": _ocp, "continuous": _continuous}
 
 
 def check_method(method: str) -> str:

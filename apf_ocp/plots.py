@@ -72,3 +72,43 @@ def plot_trajectories(scenario, results, path, title=None, markers=None, labels=
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_panels(scenario, panels, path, title=None, commanded=False):
+    """One panel per (title, [(label, Result), ...]) over the current's speed
+    contours: the parametric studies' figures (Figs. 3.7-3.11)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    model = compile_model(scenario)
+    n = len(panels)
+    cols = min(n, 2)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5.4 * cols, 5.0 * rows), constrained_layout=True, squeeze=False)
+    all_results = [r for _, items in panels for _, r in items]
+    (x0, x1), (y0, y1) = _domain(scenario, all_results)
+    X, Y = np.meshgrid(np.linspace(x0, x1, 100), np.linspace(y0, y1, 100))
+    for ax, (panel_title, items) in zip(axes.ravel(), panels):
+        for label, r in items:
+            ax.plot(r.trajectory["x"], r.trajectory["y"], ".-", ms=2, lw=0.8,
+                    label=f"{label}: t_f {r.t_f:.1f} s, x-dist {r.x_distance_from_goal:.1f} m")
+            cmd = r.extra.get("commanded_positions") if commanded else None
+            if cmd:
+                ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
+        ax.plot(*scenario.start, "gs")
+        ax.plot(*scenario.goal, "r*", ms=10)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_title(panel_title, fontsize=10)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend(fontsize=6, loc="best")
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

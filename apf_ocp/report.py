@@ -199,7 +199,56 @@ def section_table_3_2(ctx: Context) -> str:
             f"![Fig. 3.6 analogue](figures/{os.path.basename(fig6)})\n")
 
 
-SECTIONS = [section_table_3_1, section_table_3_2]
+def section_table_3_4(ctx: Context) -> str:
+    from .plots import plot_panels
+    from .scenario import load_scenario
+    from .studies import ATTRACTIVES, PHASES, U_MAX_CASES, parametric_study, thesis_file
+    ctx.log("Table 3.4: parametric study (motorboat APF)")
+    runs = parametric_study(log=ctx.log)
+    thesis = ctx.tables["table_3_4_parametric_results"]
+    rows = []
+    for phase, _ in PHASES:
+        for t_row in thesis[phase]:
+            overrides, r = runs[(phase, t_row["apf"], t_row["u_max"])]
+            rows.append([phase.replace("_", " "), t_row["apf"], f"{t_row['u_max']:g}",
+                         _fmt(t_row["transit_time"], 1), _fmt(r.t_f, 1),
+                         _fmt(t_row["total_distance"]), _fmt(r.total_distance),
+                         _fmt(t_row["x_distance_from_goal"]), _fmt(r.x_distance_from_goal),
+                         _fmt(r.final_speed), r.status])
+    table = _table(["phase", "APF", "U_max", "thesis transit [s]", "our transit [s]", "thesis distance",
+                    "our distance", "thesis x-dist", "our x-dist", "our final speed", "our status"], rows)
+    base = load_scenario(thesis_file("motorboat.toml"))
+    panels = []
+    for phase, saturate in PHASES:
+        for attractive in ATTRACTIVES:
+            panels.append((f"{attractive}, {'saturated' if saturate else 'unsaturated'}",
+                           [(f"U_max = {u}", runs[(phase, attractive, u)][1]) for u in U_MAX_CASES]))
+    fig = ctx.figure("fig_3_7_to_3_11_parametric.png")
+    plot_panels(base, panels, fig, title="Figs. 3.7, 3.9-3.11 analogue: motorboat APF trajectories")
+    overrides, r8 = runs[("phase_1_unsaturated", "gaussian", 10)]
+    fig8 = ctx.figure("fig_3_8_commanded_vs_actual.png")
+    plot_panels(load_scenario(thesis_file("motorboat.toml"), overrides),
+                [("Gaussian APF, U_max = 10, unsaturated", [("actual", r8)])], fig8, commanded=True,
+                title="Fig. 3.8 analogue: commanded (no current) vs actual position")
+    notes = (
+        "Settings: Listing B.1 (quadratic Q = I/500, K = 100, dt = 0.1 s, control threshold 1e-5 deg), the APF "
+        "ignorant of the current; saturation is the issue's 0.1 m/s per 0.1 s step (accel_max = 1 m/s^2). The "
+        "thesis prints no Gaussian constants; ours are lambda = 100, sigma = 100 m (docs/scenarios.md), so the "
+        "Gaussian rows differ most. Two mechanisms explain the U_max = 0 rows. Unsaturated, the first step sets "
+        "v = -K grad(phi) exactly, which is aligned with -grad(phi), so the control threshold holds it from then "
+        "on: the boat crosses in a straight line at constant speed (the thesis's 'unrealistic transit times'). "
+        "Saturated, the first step gives 0.1 m/s aligned with -grad(phi), and the threshold freezes that too: "
+        "203.96 m at 0.1 m/s is 2040 s. The thesis's 204.2 s is 203.96 m at 1.0 m/s, i.e. Listing B.1's "
+        "dv_max = 1 per step, not Table 3.3's 0.1; its U_max > 0 rows (about 22 s) match 0.1, as ours do, so "
+        "the thesis's phase 2 mixes the two. Run any row with `apf-ocp solve problems/thesis/motorboat.toml "
+        "--method apf --set stream.u_max=U --set apf.attractive=A --set apf.saturate=S`.")
+    return (f"## Table 3.4: Summary of parametric study results\n\nConditions of Table 3.3: W = 10 m/s, "
+            f"beta = 130 deg, no sandbars, U_max in {{0, 2, 5, 10}}, APF dt = 0.1 s.\n\n{table}\n\n{notes}\n\n"
+            f"![Figs. 3.7-3.11 analogue](figures/{os.path.basename(fig)})\n\n"
+            f"![Fig. 3.8 analogue](figures/{os.path.basename(fig8)})\n")
+
+
+SECTIONS = [section_table_3_1, section_table_3_2, section_table_3_4]
 
 
 def reproduce(out: str = "out", quick: bool = False, log=print) -> str:

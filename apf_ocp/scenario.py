@@ -162,6 +162,36 @@ class OCPSettings:
         return _knows(self.knows_current, "ocp.knows_current")
 
 
+@dataclass(frozen=True)
+class ContinuousSettings:
+    """Fields's continuous-control law (Section 3.5, all keys of ``[continuous]``).
+
+    r'' = -H(phi) r' - kd (grad phi + r')   (Eq. 3.13), so the velocity potential
+    phi_v = 1/2 |-grad phi - r'|^2 decays as exp(-2 kd t) (Eq. 3.11-3.14).  The
+    position potential is the scenario's (its obstacles included) with a
+    quadratic attractive term of matrix ``Q`` [1/s] (Listing B.3: I/2.5).
+    ``current_knowledge`` is what the law assumes of the current (its time
+    derivative along the path is compensated with the exact Jacobian); ``dt``
+    [s] the control update; ``saturate`` clips the thrust to accel_max.
+    """
+    kd: float = 3.0
+    Q: tuple = ((0.4, 0.0), (0.0, 0.4))
+    dt: float = 0.1
+    current_knowledge: Any = "full"
+    saturate: bool = False
+
+    def __post_init__(self):
+        _number(self.kd, "continuous.kd", positive=True)
+        _matrix2(self.Q, "continuous.Q")
+        _number(self.dt, "continuous.dt", positive=True, hi=100.0)
+        _knowledge(self.current_knowledge, "continuous.current_knowledge")
+        _boolean(self.saturate, "continuous.saturate")
+
+    @property
+    def knowledge_scale(self) -> float:
+        return _knowledge(self.current_knowledge, "continuous.current_knowledge")
+
+
 OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
 
 
@@ -208,6 +238,7 @@ class Scenario:
     apf: APFSettings | None = None
     mission: Mission | None = None
     ocp: OCPSettings | None = None
+    continuous: ContinuousSettings | None = None
     width: float | None = None
     source: str = "<python>"
 
@@ -240,6 +271,9 @@ class Scenario:
             set_(self, "apf", self.apf if self.apf is not None else APFSettings())
             set_(self, "mission", self.mission if self.mission is not None else Mission())
             set_(self, "ocp", self.ocp if self.ocp is not None else OCPSettings())
+            set_(self, "continuous", self.continuous if self.continuous is not None else ContinuousSettings())
+            if not isinstance(self.continuous, ContinuousSettings):
+                raise ScenarioError("must be apf_ocp.ContinuousSettings", "continuous")
             if not isinstance(self.ocp, OCPSettings):
                 raise ScenarioError("must be apf_ocp.OCPSettings", "ocp")
             if not isinstance(self.apf, APFSettings):
@@ -319,7 +353,9 @@ class _Table:
         return _Table(self.data.get(name, {}), self.key(name), allowed)
 
 
-TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf", "ocp")
+TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf", "ocp",
+            "continuous")
+CONTINUOUS_KEYS = ("kd", "Q", "dt", "current_knowledge", "saturate")
 OCP_KEYS = ("nodes", "solver", "discretization", "substeps", "knows_current", "starts", "initial_guess",
             "banks", "t_f_guess", "t_f_max", "max_iter", "tol")
 STREAM_KEYS = ("profile", "width", "u_max", "u", "v", "u0", "rate", "sandbars")
@@ -460,6 +496,14 @@ def _read_ocp(t: _Table) -> OCPSettings:
     return OCPSettings(**kw)
 
 
+def _read_continuous(t: _Table) -> ContinuousSettings:
+    readers = {"Q": _matrix2, "saturate": _boolean,
+               "current_knowledge": lambda v, k: (_knowledge(v, k), v)[1]}
+    kw = {name: readers.get(name, lambda v, k: _number(v, k))(t.get(name), t.key(name))
+          for name in CONTINUOUS_KEYS if t.has(name)}
+    return ContinuousSettings(**kw)
+
+
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     """Build a validated :class:`Scenario` from a TOML-shaped dictionary."""
     try:
@@ -489,9 +533,10 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         apf = _read_apf(top.table("apf", APF_KEYS))
         obstacles = _read_obstacles(top.get("obstacles", []), apf.Q)
         ocp = _read_ocp(top.table("ocp", OCP_KEYS))
+        continuous = _read_continuous(top.table("continuous", CONTINUOUS_KEYS))
         return Scenario(name=name, current=current, vehicle=vehicle, start=start, goal=goal, wind=wind,
-                        obstacles=obstacles, apf=apf, mission=Mission(**mkw), ocp=ocp, width=width,
-                        source=source)
+                        obstacles=obstacles, apf=apf, mission=Mission(**mkw), ocp=ocp,
+                        continuous=continuous, width=width, source=source)
     except ScenarioError as err:
         raise err.located(source) from None
 

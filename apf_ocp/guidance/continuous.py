@@ -1,0 +1,104 @@
+"""Fields's continuous-control law (Section 3.5, Eq. 3.11-3.14), from the compiled model.
+
+The desired acceleration over ground is
+
+    r'' = -H(phi) r' - K_d (grad phi + r')                       (Eq. 3.13)
+
+with H the exact Hessian of the potential (CasADi AD).  Then the velocity
+potential phi_v = 1/2 |-grad phi - r'|^2 (Eq. 3.11) obeys
+d(phi_v)/dt = -2 K_d phi_v (Eq. 3.14 with K_d = k_d I): r' converges to
+-grad phi exponentially, and r to the potential's minimum.
+
+For a motorboat r' = v + U(r), so r'' = a + J_U(r) r': the thrust is
+a = r''_desired - J_U(r) r', which compensates the current's own time
+derivative along the path (what Listing B.3's ``cont_contr`` computes by
+hand, here exact from the compiled current's Jacobian).  The law needs a
+fully actuated vehicle (direct control of acceleration).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, replace
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ScenarioError
+from ..model import Model, compile_model
+from ..vehicles import Motorboat
+
+
+def control_model(scenario) -> Model:
+    """The model whose potential the law follows: the scenario's obstacles with a
+    quadratic attractive term of matrix ``continuous.Q``, and the law's knowledge
+    of the current."""
+    cont = scenario.continuous
+    shaped = scenario.replace(apf=replace(scenario.apf, attractive="quadratic", Q=cont.Q))
+    return compile_model(shaped, knowledge_scale=cont.knowledge_scale)
+
+
+def continuous_control_function(model: Model, kd: float, accel_max: float = math.inf) -> ca.Function:
+    """x -> (a, phi_v): the thrust of Eq. 3.13 with current compensation, and the
+    velocity potential of Eq. 3.11 (as the law believes it)."""
+    x = ca.SX.sym("x", model.nx)
+    r = x[:2]
+    rdot = x[2:4] + model.planner_current(r)
+    grad = model.grad_phi(r)
+    H = model.hess_phi(r)
+    rddot = -ca.mtimes(H, rdot) - kd * (grad + rdot)  # Eq. 3.13
+    J = ca.jacobian(model.planner_current(r), r)
+    a = rddot - ca.mtimes(J, rdot)
+    if math.isfinite(accel_max):
+        na = ca.norm_2(a)
+        a = ca.if_else(na > accel_max, a * accel_max / ca.fmax(na, 1e-300), a)
+    e = -grad - rdot
+    return ca.Function("continuous_control", [x], [a, 0.5 * ca.dot(e, e)], ["x"], ["accel", "phi_v"])
+
+
+class ContinuousGuidance:
+    """``law(t, x) -> u`` for Eq. 3.13; records phi_v at every update (``phi_v``)."""
+
+    def __init__(self, scenario):
+        if not isinstance(scenario.vehicle, Motorboat):
+            raise ScenarioError("continuous control needs a fully actuated vehicle (motorboat), not "
+                                f"{scenario.vehicle.kind}", "vehicle.type", scenario.source)
+        cont = scenario.continuous
+        self.model = control_model(scenario)
+        limit = scenario.vehicle.accel_max if cont.saturate else math.inf
+        self.fn = continuous_control_function(self.model, cont.kd, limit)
+        self.phi_v = []
+        self.counters = {"steps": 0, "saturated": 0}
+        self.limit = limit
+        self.iterations = 0
+
+    def __call__(self, t, x):
+        a, phi_v = self.fn(x)
+        a = np.asarray(a).ravel()
+        self.phi_v.append(float(phi_v))
+        self.counters["steps"] += 1
+        if math.isfinite(self.limit) and np.linalg.norm(a) >= self.limit * (1 - 1e-12):
+            self.counters["saturated"] += 1
+        return a
+
+
+def run_continuous(scenario, progress=None, **options):
+    """``solve(scenario, "continuous")``."""
+    from ..simulate import build_result, simulate
+    if options:
+        raise ScenarioError(f"unknown option(s) for method continuous: {', '.join(sorted(options))}",
+                            source="<python>")
+    tic = time.perf_counter()
+    plant = compile_model(scenario)
+    law = ContinuousGuidance(scenario)
+    build_s = time.perf_counter() - tic
+    dt = scenario.continuous.dt
+    tic = time.perf_counter()
+    roll = simulate(plant, law, dt, progress=progress)
+    solve_s = time.perf_counter() - tic
+    n = len(roll.controls)
+    control_t = [k * dt for k in range(n)] + [float(roll.t[-1])]
+    return build_result("continuous", plant, roll.t, roll.states, roll.controls, control_t, build_s=build_s,
+                        solve_s=solve_s, step_times=roll.step_times, ended=roll.ended, counters=law.counters,
+                        settings={"continuous": asdict(scenario.continuous)},
+                        extra={"phi_v": law.phi_v[:n]})
