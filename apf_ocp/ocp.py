@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import casadi as ca
 import numpy as np
@@ -262,10 +262,11 @@ def coarse_problem(problem: OCPProblem) -> OCPProblem:
     coarse optima is how the default solve finds the best fine optimum.
     """
     if getattr(problem, "_coarse", None) is None:
-        s = problem.settings
-        nodes = max(6, min(COARSE_NODES, s.nodes // 3))
-        substeps = max(1, math.ceil(s.substeps * s.nodes / nodes))
-        problem._coarse = build_ocp(problem.scenario, nodes=nodes, substeps=substeps)
+        s = asdict(problem.settings)
+        nodes = max(6, min(COARSE_NODES, s["nodes"] // 3))
+        s["substeps"] = max(1, math.ceil(s["substeps"] * s["nodes"] / nodes))
+        s["nodes"] = nodes
+        problem._coarse = build_ocp(problem.scenario, relaxed=problem.relaxation is not None, **s)
     return problem._coarse
 
 
@@ -275,11 +276,10 @@ def relaxed_problem(problem: OCPProblem) -> OCPProblem | None:
         sc = problem.scenario
         if sc.vehicle.relaxation(sc.wind) is None:
             return None
-        s = problem.settings
+        s = asdict(problem.settings)
         # SQP needs a good start itself, so IPOPT solves its seed
-        seed_solver = "ipopt" if s.solver == "sqpmethod" else s.solver
-        problem._relaxed = build_ocp(sc, relaxed=True, nodes=s.nodes, substeps=s.substeps,
-                                     discretization=s.discretization, solver=seed_solver)
+        s["solver"] = "ipopt" if s["solver"] == "sqpmethod" else s["solver"]
+        problem._relaxed = build_ocp(sc, relaxed=True, **s)
     return problem._relaxed
 
 
@@ -287,6 +287,8 @@ def strategy(problem: OCPProblem) -> str:
     """The initial-guess strategy: ``ocp.initial_guess``, with "auto" meaning
     "relaxed" for vehicles with a control relaxation and "line" otherwise."""
     choice = problem.settings.initial_guess
+    if problem.relaxation is not None:
+        return "line"  # a relaxed problem is its own seed
     if choice == "auto":
         sc = problem.scenario
         return "relaxed" if sc.vehicle.relaxation(sc.wind) is not None else "line"

@@ -109,14 +109,20 @@ class EllipseRepulsive(Potential):
         _number(self.mu, "obstacles.mu", nonnegative=True)
 
     def value(self, p, goal):
-        c = ca.DM([self.xc, self.yc])
-        d = ca.sumsqr(p - c) / self.radius ** 2
-        r = p if self.about_origin else p - goal
-        return self.mu * 0.5 * ca.mtimes([r.T, _as_matrix(self.Q), r]) / (d - 1)
+        return ellipse_repulsion(p, goal, (self.xc, self.yc), self.radius, self.mu, self.Q, self.about_origin)
 
     def to_dict(self):
         return {"type": "ellipse", "xc": self.xc, "yc": self.yc, "radius": self.radius,
                 "mu": self.mu, "Q": [list(row) for row in self.Q], "about_origin": self.about_origin}
+
+
+def ellipse_repulsion(p, goal, center, radius, mu, Q, about_origin=False):
+    """The ellipse repulsion's expression (see :class:`EllipseRepulsive`); the
+    centre, radius and mu may be CasADi symbols (pseudo-obstacle fitting)."""
+    c = ca.vertcat(center[0], center[1])
+    d = ca.sumsqr(p - c) / radius ** 2
+    r = p if about_origin else p - goal
+    return mu * 0.5 * ca.mtimes([r.T, _as_matrix(Q), r]) / (d - 1)
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,11 @@ class APFSettings:
     (the thesis), "full", or a scale factor.  ``sail_solve`` picks how the
     sailboat's sail angle is found: "delta_v" solves for the commanded delta-v,
     "thesis" reproduces Listing B.2 (which solves for the new velocity).
+    Local minima: a *stall* is ``stall_window`` steps in a row below
+    ``stall_speed`` [m/s] away from the goal; an *oscillation* is three
+    reversals of the commanded delta-v within ``stall_window`` steps; with
+    ``escape`` the law then adds ``escape_speed`` [m/s] across -grad phi to
+    delta-v (the literature's escape perturbation) until it moves on.
     """
     attractive: str = "quadratic"
     Q: tuple = ((0.002, 0.0), (0.0, 0.002))
@@ -83,6 +88,10 @@ class APFSettings:
     harmonic_uniform_angle_deg: float = 0.0
     sail_solve: str = "delta_v"
     use_drag: bool = False
+    stall_speed: float = 0.05
+    stall_window: int = 20
+    escape: bool = False
+    escape_speed: float = 1.0
 
     def __post_init__(self):
         _choice(self.attractive, "apf.attractive", tuple(P.ATTRACTIVE_TYPES))
@@ -101,6 +110,10 @@ class APFSettings:
         _number(self.harmonic_uniform_angle_deg, "apf.harmonic_uniform_angle_deg")
         _choice(self.sail_solve, "apf.sail_solve", ("delta_v", "thesis"))
         _boolean(self.use_drag, "apf.use_drag")
+        _number(self.stall_speed, "apf.stall_speed", nonnegative=True)
+        _integer(self.stall_window, "apf.stall_window", lo=2, hi=100000)
+        _boolean(self.escape, "apf.escape")
+        _number(self.escape_speed, "apf.escape_speed", positive=True)
 
     @property
     def knowledge_scale(self) -> float:
@@ -367,7 +380,8 @@ MISSION_KEYS = ("start", "goal", "start_velocity", "goal_velocity", "t_max", "fi
 OBSTACLE_KEYS = ("type", "xc", "yc", "radius", "mu", "about_origin", "lambda", "N", "sigma", "eps")
 APF_KEYS = ("attractive", "Q", "gain", "dt", "saturate", "threshold_deg", "current_knowledge",
             "gaussian_lambda", "gaussian_sigma", "harmonic_lambda", "harmonic_uniform_speed",
-            "harmonic_uniform_angle_deg", "sail_solve", "use_drag")
+            "harmonic_uniform_angle_deg", "sail_solve", "use_drag", "stall_speed", "stall_window", "escape",
+            "escape_speed")
 PROFILES = ("parabolic", "uniform", "shear", "expression", "none")
 
 
@@ -472,7 +486,7 @@ def _read_apf(t: _Table) -> APFSettings:
     readers = {
         "attractive": lambda v, k: _choice(v, k, tuple(P.ATTRACTIVE_TYPES)),
         "Q": _matrix2, "gaussian_sigma": _vector2,
-        "saturate": _boolean, "use_drag": _boolean,
+        "saturate": _boolean, "use_drag": _boolean, "escape": _boolean, "stall_window": _integer,
         "current_knowledge": lambda v, k: (_knowledge(v, k), v)[1],
         "sail_solve": lambda v, k: _choice(v, k, ("delta_v", "thesis")),
     }

@@ -18,7 +18,9 @@ import casadi as ca
 import numpy as np
 
 SOLVER_DEFAULTS = {
-    "ipopt": {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "mu_strategy": "adaptive"}},
+    # honor_original_bounds: IPOPT relaxes bounds by 1e-8 internally; return values inside them
+    "ipopt": {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
+                                             "honor_original_bounds": "yes"}},
     "fatrop": {"print_time": False, "structure_detection": "auto", "fatrop": {"print_level": 0}},
     "sqpmethod": {"print_time": False, "print_header": False, "print_iteration": False,
                   "print_status": False, "qpsol": "qrqp",

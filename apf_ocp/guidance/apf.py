@@ -38,7 +38,8 @@ def _apf_delta_v_function(model: Model) -> ca.Function:
     # angle between v and -grad (Listing B.1); v = 0 gives 90 deg as there.
     cos_angle = ca.if_else(nv > 0, -ca.dot(v, grad) / (nv * ca.fmax(ng, 1e-300)), 0.0)
     angle = ca.acos(ca.fmin(1.0, ca.fmax(-1.0, cos_angle))) * 180.0 / math.pi
-    updated = ca.logic_or(angle > apf.threshold_deg, ng == 0)
+    # threshold_deg = 0 switches the control threshold off (always update)
+    updated = ca.logic_or(ca.logic_or(angle > apf.threshold_deg, ng == 0), apf.threshold_deg == 0)
     dv = ca.if_else(updated, dv, ca.DM.zeros(2))
     saturated = ca.SX(0)
     accel_max = getattr(sc.vehicle, "accel_max", math.inf)
@@ -70,11 +71,46 @@ class APFGuidance:
                                 f"not {vehicle.kind}", "vehicle.type", self.scenario.source)
         self.delta_v = _apf_delta_v_function(model)
         self.sail = SailInversion(model) if isinstance(vehicle, Sailboat) else None
-        self.counters = {"steps": 0, "threshold_holds": 0, "saturated": 0}
+        self.counters = {"steps": 0, "threshold_holds": 0, "saturated": 0, "stalls": 0, "oscillations": 0,
+                         "escape_steps": 0}
+        apf = self.scenario.apf
+        self._slow_steps = 0
+        self._reversals = []  # step numbers of delta-v reversals
+        self._previous_dv = None
+        self._escaping = False
+        self.goal = np.asarray(self.scenario.goal, float)
+        self.limit = (self.scenario.vehicle.accel_max * self.dt
+                      if apf.saturate and math.isfinite(getattr(self.scenario.vehicle, "accel_max", math.inf))
+                      else math.inf)
+        self.grad = model.grad_phi
+        self.believed_current = model.planner_current
         if self.sail is not None:
             self.counters.update(sail_solved=0, sail_fallback=0)
         self.iterations = 0
         self.commanded_position = None
+
+    def _local_minimum(self, x, dv) -> bool:
+        """Stall and oscillation detection (counted once per episode); True while
+        the law should apply the escape perturbation."""
+        apf, c = self.scenario.apf, self.counters
+        k = c["steps"]
+        speed = float(np.linalg.norm(x[2:4] + np.asarray(self.believed_current(x[:2])).ravel()))
+        far = float(np.linalg.norm(x[:2] - self.goal)) > self.scenario.mission.goal_tol
+        self._slow_steps = self._slow_steps + 1 if (speed < apf.stall_speed and far) else 0
+        stalled = self._slow_steps >= apf.stall_window
+        if self._slow_steps == apf.stall_window:
+            c["stalls"] += 1
+        if self._previous_dv is not None and float(np.dot(dv, self._previous_dv)) < 0.0:
+            self._reversals.append(k)
+        self._previous_dv = dv
+        self._reversals = [j for j in self._reversals if k - j < apf.stall_window]
+        oscillating = len(self._reversals) >= 3
+        if oscillating and len(self._reversals) == 3:
+            c["oscillations"] += 1
+        if (stalled or oscillating) and far:
+            self._escape_left = apf.stall_window  # an escape lasts one window
+        self._escape_left = max(0, getattr(self, "_escape_left", 0) - 1)
+        return self._escape_left > 0 and far
 
     def __call__(self, t, x):
         dv, updated, saturated = (np.asarray(o).ravel() for o in self.delta_v(x))
@@ -82,6 +118,15 @@ class APFGuidance:
         c["steps"] += 1
         c["threshold_holds"] += int(not updated[0])
         c["saturated"] += int(saturated[0])
+        if self._local_minimum(x, dv) and self.scenario.apf.escape:
+            g = np.asarray(self.grad(x[:2])).ravel()
+            n = float(np.linalg.norm(g))
+            across = np.array([g[1], -g[0]]) / n if n > 0 else np.array([1.0, 0.0])
+            dv = dv + self.scenario.apf.escape_speed * across
+            nd = float(np.linalg.norm(dv))
+            if nd > self.limit:
+                dv = dv * self.limit / nd
+            c["escape_steps"] += 1
         v_new = x[2:4] + dv
         self.commanded_position = x[:2] + self.dt * v_new
         if self.sail is None:
