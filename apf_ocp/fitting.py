@@ -92,7 +92,8 @@ def rollout_function(scenario, n: int, steps: int, mu: float = 0.2) -> ca.Functi
 
 def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False,
                          mu: float = 0.2, radius0: float = 10.0, x_init: float | None = None,
-                         steps: int | None = None, max_iter: int = 150) -> FitResult:
+                         steps: int | None = None, max_iter: int = 150,
+                         hessian: str = "limited-memory") -> FitResult:
     """Place ``n`` pseudo-obstacles so the scenario's APF path matches the reference
     path (x(y), e.g. the OCP's).  Obstacles start evenly spread in y over the
     stream, at ``x_init`` (default: midway between start and goal), radius
@@ -138,7 +139,7 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     z0 = np.ravel([[p0[3 * i], p0[3 * i + 1]] + ([p0[3 * i + 2]] if free_y else []) for i in range(n)])
     nlp = {"x": z, "f": cost, "g": ca.vertcat(*g)}
     solver = ca.nlpsol("fit", "ipopt", nlp, {"print_time": False, "ipopt": {
-        "print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory", "max_iter": max_iter,
+        "print_level": 0, "sb": "yes", "hessian_approximation": hessian, "max_iter": max_iter,
         "tol": 1e-4, "acceptable_tol": 1e-2, "acceptable_iter": 10}})
     f0 = float(ca.Function("f", [z], [cost])(z0))
     build_s = time.perf_counter() - tic

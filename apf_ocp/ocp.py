@@ -136,7 +136,7 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
         lbx[1], ubx[1] = 0.0, scenario.width
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
-                           tol=settings.tol)
+                           tol=settings.tol, free_terminal=(0,) if settings.free_final_x else ())
     problem = OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic)
     problem.settings = settings
     problem.relaxation = relaxation

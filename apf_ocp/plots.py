@@ -112,3 +112,25 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_time_histories(result, path, title=None):
+    """Speed, x(t) and y(t) of a Result (Figs. 3.18, 4.x)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(result.trajectory["t"])
+    speed = np.hypot(result.trajectory["vx"], result.trajectory["vy"])
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True, constrained_layout=True)
+    for ax, values, label in ((axes[0], speed, "speed [m/s]"), (axes[1], result.trajectory["x"], "x [m]"),
+                              (axes[2], result.trajectory["y"], "y [m]")):
+        ax.plot(t, values, "b.-", ms=2, lw=0.8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

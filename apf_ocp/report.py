@@ -248,7 +248,122 @@ def section_table_3_4(ctx: Context) -> str:
             f"![Fig. 3.8 analogue](figures/{os.path.basename(fig8)})\n")
 
 
-SECTIONS = [section_table_3_1, section_table_3_2, section_table_3_4]
+def section_table_3_5(ctx: Context) -> str:
+    from .api import solve
+    from .fitting import fit_pseudo_obstacles, with_obstacles
+    from .plots import plot_trajectories
+    runs = _ocp_runs(ctx)
+    ocp = runs["full"]["result"]
+    sc = runs["full"]["scenario"]
+    thesis = ctx.tables["table_3_5_pseudo_obstacles"]
+    apf0 = solve(sc, "apf")
+    rows, figs, fits = [], [], {}
+    for n in (3, 5):
+        for free_y in (False, True):
+            ctx.log(f"Table 3.5: pseudo-obstacle fit, n = {n}, {'free' if free_y else 'fixed'} y")
+            fit = fit_pseudo_obstacles(sc, ocp.trajectory["x"], ocp.trajectory["y"], n=n, free_y=free_y)
+            res = solve(with_obstacles(sc, fit.obstacles), "apf")
+            fits[(n, free_y)] = (fit, res)
+            key = f"n_{n}_{'free' if free_y else 'fixed'}_y"
+            for i, (t_obs, o) in enumerate(zip(thesis[key], fit.obstacles)):
+                rows.append([f"n = {n}, {'free' if free_y else 'fixed'} y" if i == 0 else "", str(i + 1),
+                             ", ".join(f"{v:g}" for v in t_obs), f"{o[0]:.2f}, {o[1]:.2f}, {o[2]:.2f}",
+                             (f"{fit.initial_cost:.0f} -> {fit.cost:.0f} ({fit.status}, {fit.iterations} it)"
+                              if i == 0 else ""),
+                             f"{fit.build_s + fit.solve_s:.2f} s" if i == 0 else "",
+                             f"{res.final_state['x']:.1f}" if i == 0 else ""])
+    table = _table(["case", "obstacle", "thesis r, x, y", "our r, x, y", "matching cost (start -> end)",
+                    "our run time (thesis > 300 s)", "APF final x (goal 120)"], rows)
+    fig = ctx.figure("fig_3_15_3_16_pseudo_obstacles.png")
+    results = [ocp, apf0] + [fits[k][1] for k in ((3, False), (3, True), (5, False), (5, True))]
+    labels = ["OCP (reference)", "APF, no pseudo-obstacles", "APF, n = 3 fixed y", "APF, n = 3 free y",
+              "APF, n = 5 fixed y", "APF, n = 5 free y"]
+    shown = with_obstacles(sc, fits[(5, False)][0].obstacles)
+    plot_trajectories(shown, results, fig, labels=labels,
+                      title="Figs. 3.15-3.16 analogue: pseudo-obstacles fitted to the OCP path (n = 5 fixed y drawn)")
+    notes = (
+        "Reference: our Table 3.1 OCP path (full model). APF: Listing B.2 on the same scenario, with n ellipse "
+        "repulsions (mu = 0.2, Q = I/500, radius kept in [1, 50] m and the path outside each) added. The fit "
+        "minimises the squared x-distance between the APF path and the OCP path at the APF's steps, plus the "
+        "crossing's distance from B, over radii and x (fixed y, spread evenly over the stream) or radii, x and "
+        "y (free y). The whole closed-loop rollout is one CasADi graph, so IPOPT gets exact gradients through "
+        "every step (limited-memory Hessian); each fit takes seconds where the thesis's took over 300 s. Like "
+        "the thesis, we find local optima that depend on the start (obstacles at x = 100 m, radius 10 m) "
+        "and our positions differ from its table: its APF gain and reference path differ from ours (Table 3.2).")
+    ctx.results["fits"] = fits
+    return (f"## Table 3.5: Pseudo-obstacle optimization summary\n\n{table}\n\n{notes}\n\n"
+            f"![Figs. 3.15-3.16 analogue](figures/{os.path.basename(fig)})\n")
+
+
+def section_3_3(ctx: Context) -> str:
+    import math
+    from .api import solve
+    from .plots import plot_trajectories
+    from .scenario import load_scenario
+    path = problem_path("thesis/sailboat_table_3_1.toml")
+    calm = ["stream.u_max=0", "stream.sandbars=[]"]
+    ctx.log("Section 3.3: trajectory matching (free final x)")
+    ocp_free = solve(load_scenario(path, calm + ["ocp.free_final_x=true"]), "ocp")
+    ocp_fixed = solve(load_scenario(path, calm), "ocp")
+    q = 0.002
+    apf_free = solve(load_scenario(path, calm + [f"apf.Q=[[0.0, 0.0], [0.0, {q}]]"]), "apf")
+    beta = math.radians(130.0)
+    wx, wy = math.cos(beta), math.sin(beta)
+    Qw = f"[[{q * wx * wx!r}, {q * wx * wy!r}], [{q * wx * wy!r}, {q * wy * wy!r}]]"
+    gx = ocp_free.final_state["x"]
+    sc_w = load_scenario(path, calm + [f"apf.Q={Qw}", f"mission.goal=[{gx!r}, 200.0]"])
+    apf_wind = solve(sc_w, "apf")
+    fig = ctx.figure("fig_3_13_3_14_trajectory_matching.png")
+    sc = load_scenario(path, calm)
+    plot_trajectories(sc, [ocp_free, ocp_fixed, apf_free, apf_wind], fig,
+                      labels=["OCP, free final x", "OCP, final x = 120", "APF, potential of y only",
+                              "APF, gradient parallel to the wind, goal = OCP's end"],
+                      title="Figs. 3.13-3.14 analogue: trajectory matching, no current")
+    rows = [[label, _fmt(r.final_state["x"], 1), _fmt(r.t_f), _fmt(r.total_distance, 1)] for label, r in (
+        ("OCP, free final x", ocp_free), ("OCP, final x = 120", ocp_fixed),
+        ("APF, phi = q (y - h)^2 / 2 (no x goal)", apf_free),
+        ("APF, gradient parallel to the wind (Q = q w w^T), goal at the OCP's end", apf_wind))]
+    table = _table(["run (sailboat, no current, no sandbars)", "final x", "t_f [s]", "distance [m]"], rows)
+    notes = (
+        "The thesis has no table here; this reproduces its Figs. 3.13-3.14. With no x goal the APF's gradient "
+        "is normal to the far bank, so it crosses straight (final x = start x), as the thesis says. The free-x "
+        f"OCP ends at x = {ocp_free.final_state['x']:.1f} m in {ocp_free.t_f:.2f} s: on our model the fastest "
+        "crossing drifts in +x (the thesis reports upstream; its figure's model is not given). Forcing the "
+        "gradient parallel to the wind (a rank-one Q = q w w^T) makes the APF sail along the wind line, which "
+        "reaches the far bank far from the OCP's end point unless the wind points at it: an exact match needs "
+        "beta = 90 deg, the thesis's 'gross simplifications'.")
+    return (f"## Section 3.3: Trajectory matching via APF tuning (Figs. 3.13-3.14)\n\n{table}\n\n{notes}\n\n"
+            f"![Figs. 3.13-3.14 analogue](figures/{os.path.basename(fig)})\n")
+
+
+def section_continuous(ctx: Context) -> str:
+    from .api import solve
+    from .plots import plot_panels, plot_time_histories
+    from .scenario import load_scenario
+    path = problem_path("thesis/motorboat.toml")
+    ctx.log("Section 3.5: continuous control")
+    runs = [(u, solve(load_scenario(path, [f"stream.u_max={u}"]), "continuous")) for u in (0, 2, 5, 10)]
+    rows = [[f"{u:g}", _fmt(r.t_f, 1), _fmt(r.position_error, 3), _fmt(r.final_speed, 3), r.status,
+             f"{r.compute.per_step_median_s * 1e6:.0f} us"] for u, r in runs]
+    table = _table(["U_max", "t_f [s]", "position error [m]", "final speed [m/s]", "status",
+                    "per-step compute (median)"], rows)
+    sc = load_scenario(path, ["stream.u_max=5"])
+    fig = ctx.figure("fig_3_17_continuous.png")
+    plot_panels(sc, [("continuous control (Eq. 3.13), U_max = 0..10", [(f"U_max = {u}", r) for u, r in runs])],
+                fig, title="Fig. 3.17 analogue: motorboat trajectories under continuous control")
+    fig18 = ctx.figure("fig_3_18_continuous_histories.png")
+    plot_time_histories(runs[2][1], fig18, title="Fig. 3.18 analogue: continuous control, U_max = 5")
+    notes = ("Listing B.3's settings: Q = I/2.5, K_d = 3, dt = 0.1 s, unsaturated, the current known and its "
+             "time derivative along the path compensated with the compiled current's exact Jacobian. The run "
+             "ends at the far bank (finish_tol 0.1 m), so the position error is that tolerance; the velocity "
+             "potential decays as exp(-2 K_d t) (tests/test_continuous.py).")
+    return (f"## Section 3.5: Continuous control (Figs. 3.17-3.18)\n\n{table}\n\n{notes}\n\n"
+            f"![Fig. 3.17 analogue](figures/{os.path.basename(fig)})\n\n"
+            f"![Fig. 3.18 analogue](figures/{os.path.basename(fig18)})\n")
+
+
+SECTIONS = [section_table_3_1, section_table_3_2, section_3_3, section_table_3_4, section_table_3_5,
+            section_continuous]
 
 
 def reproduce(out: str = "out", quick: bool = False, log=print) -> str:

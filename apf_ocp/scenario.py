@@ -142,6 +142,7 @@ class OCPSettings:
     scale factor.  ``starts``: initial guesses tried (1 = the default guess only);
     the best local optimum is returned.  ``banks`` keeps 0 <= y <= width.
     ``t_f_max`` [s] bounds the final time (Listing B.4 uses 200).
+    ``free_final_x`` leaves the final x free (Section 3.3's trajectory matching).
     """
     nodes: int = 30
     solver: str = "ipopt"
@@ -155,8 +156,10 @@ class OCPSettings:
     t_f_max: float = 200.0
     max_iter: int = 1000
     tol: float = 1e-8
+    free_final_x: bool = False
 
     def __post_init__(self):
+        _boolean(self.free_final_x, "ocp.free_final_x")
         _integer(self.nodes, "ocp.nodes", lo=2, hi=5000)
         _choice(self.solver, "ocp.solver", OCP_SOLVERS)
         _choice(self.discretization, "ocp.discretization", ("rk4", "thesis"))
@@ -370,7 +373,7 @@ TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obst
             "continuous")
 CONTINUOUS_KEYS = ("kd", "Q", "dt", "current_knowledge", "saturate")
 OCP_KEYS = ("nodes", "solver", "discretization", "substeps", "knows_current", "starts", "initial_guess",
-            "banks", "t_f_guess", "t_f_max", "max_iter", "tol")
+            "banks", "t_f_guess", "t_f_max", "max_iter", "tol", "free_final_x")
 STREAM_KEYS = ("profile", "width", "u_max", "u", "v", "u0", "rate", "sandbars")
 SANDBAR_KEYS = ("xc", "yc", "sigma_x", "sigma_y", "u_max")
 WIND_KEYS = ("speed", "direction_deg")
@@ -503,7 +506,7 @@ def _read_ocp(t: _Table) -> OCPSettings:
         "discretization": lambda v, k: _choice(v, k, ("rk4", "thesis")),
         "initial_guess": lambda v, k: _choice(v, k, ("auto", "line", "apf")),
         "knows_current": lambda v, k: (_knows(v, k), v)[1],
-        "banks": _boolean,
+        "banks": _boolean, "free_final_x": _boolean,
     }
     kw = {name: readers.get(name, lambda v, k: _number(v, k))(t.get(name), t.key(name))
           for name in OCP_KEYS if t.has(name)}

@@ -56,12 +56,14 @@ class MultipleShooting:
     ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm).
     With ``free_time`` the final time is a variable in [t_min, t_max]; the cost
     is T + ``terminal_cost(x_N, p)``.  ``terminal`` = "fixed" pins x_N to the goal
-    parameter.  Parameters p = [x_start, x_goal, extra...].
+    parameter, except the state indices in ``free_terminal``.  Parameters
+    p = [x_start, x_goal, extra...].
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
-                 solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None):
+                 solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
+                 free_terminal=()):
         tic = time.perf_counter()
         self.nx, self.nu, self.N = nx, nu, nodes
         self.solver_name = solver
@@ -112,9 +114,10 @@ class MultipleShooting:
                 ubg += [0.0] * gk.numel()
         xN = Z[N][:nx]
         if terminal == "fixed":
-            g.append(xN - x_goal)
-            lbg += [0.0] * nx
-            ubg += [0.0] * nx
+            pinned = [i for i in range(nx) if i not in set(free_terminal)]
+            g.append(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]))
+            lbg += [0.0] * len(pinned)
+            ubg += [0.0] * len(pinned)
         cost = Z[0][nx] if fixed_time is None else 0
         if terminal_cost is not None:
             cost = cost + terminal_cost(xN, p)
