@@ -41,3 +41,30 @@ def parametric_study(log=None) -> dict:
                     log(f"  Table 3.4: {phase}, {attractive}, U_max = {u_max}")
                 out[(phase, attractive, u_max)] = (overrides, solve(load_scenario(path, overrides), "apf"))
     return out
+
+
+#: Listing B.2 scales the sandbars with the stream: U_sbar,max = (0.2, 0.25, 0.1) U_max
+SANDBAR_FRACTIONS = (0.2, 0.25, 0.1)
+
+
+def sailboat_overrides(u_max) -> list[str]:
+    """Overrides of the Table 3.1 sailboat file for a stream of peak ``u_max``, with
+    the sandbars scaled as Listing B.2 scales them (Table 4.3's cases)."""
+    from .scenario import read_toml
+    bars = read_toml(thesis_file("sailboat_table_3_1.toml"))["stream"]["sandbars"]
+    items = ", ".join(
+        "{" + ", ".join(f"{k} = {float(b[k])!r}" for k in ("xc", "yc", "sigma_x", "sigma_y"))
+        + f", u_max = {f * u_max!r}" + "}" for b, f in zip(bars, SANDBAR_FRACTIONS))
+    return [f"stream.u_max={u_max}", f"stream.sandbars=[{items}]"]
+
+
+def sailboat_apf_study(log=None) -> dict:
+    """The APF rows of Table 4.3: Listing B.2 over U_max (sandbars scaled with it)."""
+    path = thesis_file("sailboat_table_3_1.toml")
+    out = {}
+    for u_max in U_MAX_CASES:
+        if log:
+            log(f"  Table 4.3: sailboat APF, U_max = {u_max}")
+        overrides = sailboat_overrides(u_max)
+        out[u_max] = (overrides, solve(load_scenario(path, overrides), "apf"))
+    return out
