@@ -388,9 +388,9 @@ def section_table_4_3(ctx: Context) -> str:
                 title="Fig. 4.6 analogue (APF part): sailboat APF over U_max")
     notes = ("The Listing B.2 APF (K = 1, Q = I/500, dt = 0.1 s) with the sandbars scaled as that Listing scales "
              "them, U_sbar,max = (0.2, 0.25, 0.1) U_max. Our transit times and x-distances from the goal come within "
-             "a few tenths of a second and about 1.5 m of the thesis's, which confirms the port of Listing B.2; the "
-             "thesis's total distances are longer than its own paths' straight-line bound allows for U_max = 0 "
-             "only, so it likely sums the path differently. The hybrid rows come with the RH-APF (issue 5).")
+             "a few tenths of a second and about 1.5 m of the thesis's, which confirms the port of Listing B.2. For U_max > 0 the thesis's total "
+             "distances are 15-40 m longer than ours although the end points agree; the Listings do not show how "
+             "it summed the path. The hybrid rows come with the RH-APF (issue 5).")
     return (f"## Table 4.3: Comparison of hybrid algorithm performance with baseline APF data for sailboat case "
             f"study (APF rows)\n\n{table}\n\n{notes}\n\n![Fig. 4.6 analogue](figures/{os.path.basename(fig)})\n")
 
