@@ -48,14 +48,32 @@ def _seed_build_s(problem) -> float:
     return sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
 
 
-def bench_apf(scenario, repeats: int = 3) -> dict:
-    """Per-step compute of the APF law (median and max over the run), run time."""
+def bench_method(scenario, method: str, repeats: int = 3) -> dict:
+    """Per-step compute (median and max over a run), run and build time, for a
+    closed-loop method ("apf", "continuous", ...)."""
     from .api import solve
-    results = [solve(scenario, "apf") for _ in range(repeats)]
-    med = statistics.median(r.compute.per_step_median_s for r in results)
-    return {"per_step_median_s": med, "per_step_max_s": max(r.compute.per_step_max_s for r in results),
-            "steps": results[-1].compute.steps, "solve_s": statistics.median(r.compute.solve_s for r in results),
-            "build_s": statistics.median(r.compute.build_s for r in results), "repeats": repeats}
+    results = [solve(scenario, method) for _ in range(repeats)]
+    return {"per_step_median_s": statistics.median(r.compute.per_step_median_s for r in results),
+            "per_step_max_s": max(r.compute.per_step_max_s for r in results), "steps": results[-1].compute.steps,
+            "solve_s": statistics.median(r.compute.solve_s for r in results),
+            "build_s": statistics.median(r.compute.build_s for r in results), "repeats": repeats,
+            "status": results[-1].status}
+
+
+def bench_fitting(scenario, reference, n_values=(3, 5), repeats: int = 1) -> dict:
+    """Pseudo-obstacle fitting (Table 3.5) time, build apart, for fixed and free y."""
+    from .fitting import fit_pseudo_obstacles
+    out = {}
+    for n in n_values:
+        for free_y in (False, True):
+            fits = [fit_pseudo_obstacles(scenario, reference.trajectory["x"], reference.trajectory["y"], n=n,
+                                         free_y=free_y) for _ in range(repeats)]
+            out[f"n{n}_{'free' if free_y else 'fixed'}_y"] = {
+                "build_s": statistics.median(f.build_s for f in fits),
+                "solve_s": statistics.median(f.solve_s for f in fits), "iterations": fits[-1].iterations,
+                "status": fits[-1].status, "cost": fits[-1].cost, "initial_cost": fits[-1].initial_cost,
+                "repeats": repeats}
+    return out
 
 
 def scaling(scenario, nodes=(25, 50, 100, 200, 400), repeats: int = 3) -> dict:
@@ -86,9 +104,15 @@ def run_suite(quick: bool = False, log=print) -> dict:
     out["ocp_full"] = bench_ocp(load_scenario(sail), repeats)
     log("bench: OCP, Table 3.1, thesis discretization")
     out["ocp_thesis"] = bench_ocp(load_scenario(sail, ["ocp.discretization=thesis"]), repeats)
-    log("bench: APF, sailboat and motorboat")
-    out["apf_sailboat"] = bench_apf(load_scenario(sail), repeats)
-    out["apf_motorboat"] = bench_apf(load_scenario(problem_path("thesis/motorboat.toml")), repeats)
+    log("bench: APF, sailboat and motorboat; continuous control")
+    motor = problem_path("thesis/motorboat.toml")
+    out["apf_sailboat"] = bench_method(load_scenario(sail), "apf", repeats)
+    out["apf_motorboat"] = bench_method(load_scenario(motor), "apf", repeats)
+    out["continuous_motorboat"] = bench_method(load_scenario(motor), "continuous", repeats)
+    log("bench: pseudo-obstacle fitting (Table 3.5)")
+    from .api import solve
+    sc = load_scenario(sail)
+    out["fitting"] = bench_fitting(sc, solve(sc, "ocp"), n_values=(3,) if quick else (3, 5))
     if not quick:
         log("bench: OCP scaling with nodes")
         out["ocp_scaling"] = scaling(load_scenario(sail))
@@ -103,10 +127,13 @@ def format_suite(out: dict) -> str:
                      f"{r['single_start']['median_s'] * 1e3:.1f} ms (t_f {r['single_start']['t_f']:.4f}) | default "
                      f"{r['default']['median_s'] * 1e3:.1f} ms (t_f {r['default']['t_f']:.4f}) | warm "
                      f"{r['warm']['median_s'] * 1e3:.1f} ms ({r['warm']['iterations']} it)")
-    for key in ("apf_sailboat", "apf_motorboat"):
+    for key in ("apf_sailboat", "apf_motorboat", "continuous_motorboat"):
         r = out[key]
         lines.append(f"{key}: per step median {r['per_step_median_s'] * 1e6:.0f} us, max "
                      f"{r['per_step_max_s'] * 1e6:.0f} us over {r['steps']} steps; run {r['solve_s'] * 1e3:.1f} ms")
+    for key, r in out.get("fitting", {}).items():
+        lines.append(f"fitting {key}: build {r['build_s']:.2f} s, solve {r['solve_s']:.2f} s ({r['iterations']} it, "
+                     f"{r['status']}), cost {r['initial_cost']:.0f} -> {r['cost']:.0f}")
     if "ocp_scaling" in out:
         sc = out["ocp_scaling"]
         lines.append("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
