@@ -10,11 +10,11 @@ from .fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, Sum
                      UserField, Wind)
 from .model import Model, compile_model
 from .results import Compute, Result
-from .scenario import APFSettings, ContinuousSettings, Mission, OCPSettings, Scenario, load_scenario, scenario_from_dict
+from .scenario import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, Scenario, load_scenario, scenario_from_dict
 from . import vehicles, potentials, fields
 
 __version__ = "0.1.0"
-__all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "load_scenario",
+__all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "load_scenario",
            "scenario_from_dict", "compile_model", "Model", "Result", "Compute", "ParabolicStream",
            "Sandbar", "Uniform", "LinearShear", "ExpressionField", "UserField", "SumField", "Wind",
            "vehicles", "potentials", "fields"]

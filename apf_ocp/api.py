@@ -28,8 +28,13 @@ def _continuous(scenario, **options):
     return run_continuous(scenario, **options)
 
 
+def _hybrid(scenario, **options):
+    from .guidance.hybrid import run_hybrid
+    return run_hybrid(scenario, **options)
+
+
 #: method name -> callable(scenario, **options) -> Result
-METHODS = {"apf": _apf, "ocp": _ocp, "continuous": _continuous}
+METHODS = {"apf": _apf, "ocp": _ocp, "continuous": _continuous, "hybrid": _hybrid}
 
 
 def check_method(method: str) -> str:

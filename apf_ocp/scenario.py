@@ -208,6 +208,68 @@ class ContinuousSettings:
         return _knowledge(self.current_knowledge, "continuous.current_knowledge")
 
 
+@dataclass(frozen=True)
+class HybridSettings:
+    """The RH-APF hybrid (Chapter 4; all keys of ``[hybrid]``).
+
+    Every ``step`` (delta) [s] a receding-horizon NLP over ``horizon`` (h) [s],
+    in intervals of ``dt`` [s], is solved from the measured state and its first
+    ``step`` seconds of control are applied; if it fails, exceeds ``max_iter`` or
+    ``time_budget_s``, the APF's control is applied instead.  ``formulation``:
+    "sound" bounds the thrust (acceleration) on a fixed horizon, with the
+    cost-to-go phi_a + rho/2 |v - v_des|^2 at the horizon's end (v_des: the APF
+    direction at a speed the vehicle can still brake from, ``brake_margin`` of its
+    best deceleration); "thesis" is Listing B.8 (free step length, delta-v per
+    step bounded by ``thesis_dv_max``, terminal constraint at the APF's
+    intermediate goal).  ``current_knowledge`` is the planner's model of the
+    current.  ``gain`` caps v_des at gain * |grad phi|.
+    """
+    horizon: float = 1.5
+    step: float = 0.5
+    dt: float = 0.1
+    solver: str = "ipopt"
+    max_iter: int = 100
+    time_budget_s: float = 1.0
+    formulation: str = "sound"
+    current_knowledge: Any = "full"
+    gain: float = 100.0
+    brake_margin: float = 0.8
+    velocity_weight: float = 1.0
+    thesis_dv_max: float = 0.5
+
+    def __post_init__(self):
+        h = _number(self.horizon, "hybrid.horizon", positive=True, hi=1e4)
+        d = _number(self.step, "hybrid.step", positive=True)
+        dt = _number(self.dt, "hybrid.dt", positive=True)
+        if d > h + 1e-12:
+            raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
+        if dt > d + 1e-12:
+            raise ScenarioError(f"must not exceed hybrid.step ({d:g} s), got {dt:g}", "hybrid.dt")
+        if abs(round(h / dt) * dt - h) > 1e-9 or abs(round(d / dt) * dt - d) > 1e-9:
+            raise ScenarioError("hybrid.horizon and hybrid.step must be whole multiples of hybrid.dt", "hybrid.dt")
+        _choice(self.solver, "hybrid.solver", OCP_SOLVERS)
+        _integer(self.max_iter, "hybrid.max_iter", lo=1, hi=100000)
+        _number(self.time_budget_s, "hybrid.time_budget_s", positive=True)
+        _choice(self.formulation, "hybrid.formulation", ("sound", "thesis"))
+        _knowledge(self.current_knowledge, "hybrid.current_knowledge")
+        _number(self.gain, "hybrid.gain", positive=True)
+        _number(self.brake_margin, "hybrid.brake_margin", positive=True, hi=1.0)
+        _number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True)
+        _number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True)
+
+    @property
+    def knowledge_scale(self) -> float:
+        return _knowledge(self.current_knowledge, "hybrid.current_knowledge")
+
+    @property
+    def nodes(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def applied(self) -> int:
+        return int(round(self.step / self.dt))
+
+
 OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
 
 
@@ -255,6 +317,7 @@ class Scenario:
     mission: Mission | None = None
     ocp: OCPSettings | None = None
     continuous: ContinuousSettings | None = None
+    hybrid: HybridSettings | None = None
     width: float | None = None
     source: str = "<python>"
 
@@ -288,6 +351,9 @@ class Scenario:
             set_(self, "mission", self.mission if self.mission is not None else Mission())
             set_(self, "ocp", self.ocp if self.ocp is not None else OCPSettings())
             set_(self, "continuous", self.continuous if self.continuous is not None else ContinuousSettings())
+            set_(self, "hybrid", self.hybrid if self.hybrid is not None else HybridSettings())
+            if not isinstance(self.hybrid, HybridSettings):
+                raise ScenarioError("must be apf_ocp.HybridSettings", "hybrid")
             if not isinstance(self.continuous, ContinuousSettings):
                 raise ScenarioError("must be apf_ocp.ContinuousSettings", "continuous")
             if not isinstance(self.ocp, OCPSettings):
@@ -370,7 +436,9 @@ class _Table:
 
 
 TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf", "ocp",
-            "continuous")
+            "continuous", "hybrid")
+HYBRID_KEYS = ("horizon", "step", "dt", "solver", "max_iter", "time_budget_s", "formulation",
+               "current_knowledge", "gain", "brake_margin", "velocity_weight", "thesis_dv_max")
 CONTINUOUS_KEYS = ("kd", "Q", "dt", "current_knowledge", "saturate")
 OCP_KEYS = ("nodes", "solver", "discretization", "substeps", "knows_current", "starts", "initial_guess",
             "banks", "t_f_guess", "t_f_max", "max_iter", "tol", "free_final_x")
@@ -521,6 +589,15 @@ def _read_continuous(t: _Table) -> ContinuousSettings:
     return ContinuousSettings(**kw)
 
 
+def _read_hybrid(t: _Table) -> HybridSettings:
+    readers = {"max_iter": _integer, "solver": lambda v, k: _choice(v, k, OCP_SOLVERS),
+               "formulation": lambda v, k: _choice(v, k, ("sound", "thesis")),
+               "current_knowledge": lambda v, k: (_knowledge(v, k), v)[1]}
+    kw = {name: readers.get(name, lambda v, k: _number(v, k))(t.get(name), t.key(name))
+          for name in HYBRID_KEYS if t.has(name)}
+    return HybridSettings(**kw)
+
+
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     """Build a validated :class:`Scenario` from a TOML-shaped dictionary."""
     try:
@@ -551,9 +628,10 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         obstacles = _read_obstacles(top.get("obstacles", []), apf.Q)
         ocp = _read_ocp(top.table("ocp", OCP_KEYS))
         continuous = _read_continuous(top.table("continuous", CONTINUOUS_KEYS))
+        hybrid = _read_hybrid(top.table("hybrid", HYBRID_KEYS))
         return Scenario(name=name, current=current, vehicle=vehicle, start=start, goal=goal, wind=wind,
                         obstacles=obstacles, apf=apf, mission=Mission(**mkw), ocp=ocp,
-                        continuous=continuous, width=width, source=source)
+                        continuous=continuous, hybrid=hybrid, width=width, source=source)
     except ScenarioError as err:
         raise err.located(source) from None
 

@@ -113,6 +113,8 @@ class MultipleShooting:
                 lbg += [-math.inf] * gk.numel()
                 ubg += [0.0] * gk.numel()
         xN = Z[N][:nx]
+        if terminal not in ("fixed", "free"):
+            raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         if terminal == "fixed":
             pinned = [i for i in range(nx) if i not in set(free_terminal)]
             g.append(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]))
