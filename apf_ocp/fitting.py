@@ -57,13 +57,9 @@ def _law(scenario, model, x, params, n, mu):
         radius, xc, yc = params[3 * i], params[3 * i + 1], params[3 * i + 2]
         phi = phi + ellipse_repulsion(r, goal, (xc, yc), radius, mu, apf.Q)
     grad = ca.gradient(phi, r)
-    v = x[2:4] + model.planner_current(r)
-    dv = -apf.gain * grad - v
+    from .guidance.apf import apf_delta_v
+    dv = apf_delta_v(model, x, grad)[0]  # the APF law itself: threshold and saturation included
     if isinstance(scenario.vehicle, Motorboat):
-        limit = scenario.vehicle.accel_max * apf.dt if apf.saturate else math.inf
-        if math.isfinite(limit):
-            ndv = ca.norm_2(dv)
-            dv = ca.if_else(ndv > limit, dv * limit / ca.fmax(ndv, 1e-300), dv)
         return dv / apf.dt
     v_new = x[2:4] + dv
     return ca.vertcat(ca.atan2(v_new[1], v_new[0]), 0)

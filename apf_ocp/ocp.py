@@ -21,6 +21,7 @@ import numpy as np
 from .errors import ScenarioError
 from .fields import ParabolicStream, SumField
 from .model import Model, compile_model, step_function
+from .vehicles import Motorboat
 from .simulate import build_result, initial_state
 from .transcription import MultipleShooting, Solution
 
@@ -112,6 +113,9 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
     scale = settings.knowledge_scale
     planner = compile_model(scenario, knowledge_scale=scale)
     vehicle = scenario.vehicle
+    if isinstance(vehicle, Motorboat) and not math.isfinite(vehicle.accel_max):
+        raise ScenarioError("the minimum-time OCP needs bounded thrust: set vehicle.accel_max", "vehicle.accel_max",
+                            scenario.source)
     nx = len(vehicle.states)
     relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
     if relaxed and relaxation is None:
@@ -215,7 +219,7 @@ def guesses(problem: OCPProblem, count: int) -> list[tuple[str, np.ndarray]]:
     t0 = _t_guess(problem)
     base = _default_controls(problem)
     lbu, ubu = sc.vehicle.control_bounds(sc.wind)
-    sail = sc.vehicle.kind in ("sailboat", "sailboat_kinematic")
+    sail = sc.vehicle.kind in ("sailboat", "sailboat_kinematic") and getattr(problem, "relaxation", None) is None
     factors = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)
     fractions = (0.15, 0.5, 0.85, 0.3, 0.7)
     out = []
@@ -358,7 +362,7 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
 
 
 def apf_guess(problem: OCPProblem) -> np.ndarray:
-    """The baseline APF's closed-loop rollout (in the planner's current), resampled
+    """The baseline APF's closed-loop rollout (in the true current), resampled
     onto the OCP grid: positions and velocities at the nodes, controls held."""
     from .guidance.apf import APFGuidance
     from .simulate import simulate
@@ -428,7 +432,9 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
         if settings.discretization == "thesis" and knows == 1.0:
             states = best.states
             status = status or "converged"
-            message = message or f"solver: {best.return_status}; the thesis discretization ignores sandbars"
+            message = message or (f"solver: {best.return_status}; on the true plant the plan ends "
+                                  f"{check['position_error']:.2f} m from the goal (the thesis discretization's model "
+                                  "is not the stream)")
         else:
             t, states = _clip_at_line(sc, t, truth)
     n_ctrl = len(best.controls)
@@ -441,7 +447,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
              "solver": settings.solver}
     from dataclasses import asdict
     solve_s = sum(s.solve_s for s in sols)
-    res = build_result("ocp", model, t, states, best.controls, control_t, build_s=problem.build_s,
+    seed_build = sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
+    res = build_result("ocp", model, t, states, best.controls, control_t, build_s=problem.build_s + seed_build,
                        solve_s=solve_s, step_times=[], iterations=sum(s.iterations for s in sols),
                        ended="plan", settings={"ocp": asdict(settings)}, extra=extra, status=status,
                        message=message)

@@ -362,41 +362,167 @@ def section_continuous(ctx: Context) -> str:
             f"![Fig. 3.18 analogue](figures/{os.path.basename(fig18)})\n")
 
 
-def section_table_4_3(ctx: Context) -> str:
+def section_table_4_1(ctx: Context) -> str:
+    from .api import solve
     from .plots import plot_panels
     from .scenario import load_scenario
-    from .studies import sailboat_apf_study, thesis_file
-    ctx.log("Table 4.3: sailboat APF rows")
+    path = problem_path("thesis/motorboat.toml")
+    rows, by_delta = [], {}
+    for t_row in ctx.tables["table_4_1_rh_apf_horizon_and_step"]["rows"]:
+        d, h = t_row["delta"], t_row["h"]
+        ctx.log(f"Table 4.1: hybrid, delta = {d}, h = {h}")
+        sc = load_scenario(path, ["stream.u_max=5", f"hybrid.step={d}", f"hybrid.horizon={h}"])
+        r = solve(sc, "hybrid")
+        by_delta.setdefault(d, []).append((f"h = {h:g}", r))
+        rows.append([f"{d:g}", f"{h:g}", _fmt(t_row["t_f"], 2), _fmt(r.t_f, 2), _fmt(t_row["time_per_step_s"], 4),
+                     f"{r.compute.per_step_median_s * 1e3:.1f} ms", f"{r.compute.per_step_max_s * 1e3:.1f} ms",
+                     _fmt(t_row["total_run_time_s"], 2), _fmt(r.compute.total_s, 2),
+                     f"{r.x_distance_from_goal:.2f} / {r.final_speed:.2f}", str(r.counters["fallback_steps"])])
+    table = _table(["delta [s]", "h [s]", "thesis t_f", "our t_f", "thesis time/step [s]", "our time/step (median)",
+                    "our max", "thesis run time", "our run time", "our x-dist [m] / final speed [m/s]",
+                    "our fallbacks"], rows)
+    fig = ctx.figure("fig_4_2_to_4_4_horizon_step.png")
+    plot_panels(load_scenario(path, ["stream.u_max=5"]),
+                [(f"delta = {d:g} s", items) for d, items in by_delta.items()], fig,
+                title="Figs. 4.2-4.4 analogue: RH-APF trajectories over horizon h and step delta (U_max = 5)")
+    notes = ("The saturated motorboat (accel_max = 1 m/s^2) at U_max = 5, our sound formulation (planner knows the "
+             "current, RH intervals of 0.25 s). Unlike the thesis's, our t_f does not depend much on h: every run "
+             "brakes into the goal, and a longer horizon only sees the braking earlier. Our per-step compute grows "
+             "with h (more intervals), as the thesis's does.")
+    return (f"## Table 4.1: Effects of varying time step and horizon for RH-APF hybrid algorithm\n\n{table}\n\n"
+            f"{notes}\n\n![Figs. 4.2-4.4 analogue](figures/{os.path.basename(fig)})\n")
+
+
+def _motorboat_hybrid_runs(ctx: Context) -> dict:
+    if "hybrid_motor" in ctx.results:
+        return ctx.results["hybrid_motor"]
+    from .api import solve
+    from .scenario import load_scenario
+    path = problem_path("thesis/motorboat.toml")
+    out = {}
+    for u in (0, 2, 5, 10):
+        ctx.log(f"Table 4.2: U_max = {u}: OCP, hybrid (sound, thesis), APFs")
+        base = [f"stream.u_max={u}"]
+        out[u] = {
+            "ocp": solve(load_scenario(path, base + ["ocp.nodes=60"]), "ocp"),
+            "hybrid": solve(load_scenario(path, base), "hybrid"),
+            "hybrid_none": solve(load_scenario(path, base + ["hybrid.current_knowledge=none"]), "hybrid"),
+            "thesis": solve(load_scenario(path, base + ["hybrid.formulation=thesis", "hybrid.dt=0.1",
+                                                        "hybrid.horizon=1.5", "hybrid.current_knowledge=none"]),
+                            "hybrid"),
+            "gaussian": solve(load_scenario(path, base + ["apf.attractive=gaussian", "mission.t_max=2500"]), "apf"),
+            "quadratic": solve(load_scenario(path, base + ["mission.t_max=2500"]), "apf"),
+        }
+    ctx.results["hybrid_motor"] = out
+    return out
+
+
+def section_table_4_2(ctx: Context) -> str:
+    import math
+    import numpy as np
+    from .plots import plot_panels
+    from .scenario import load_scenario
+    runs = _motorboat_hybrid_runs(ctx)
+    d = math.hypot(40.0, 200.0)
+    bound = 2.0 * math.sqrt(d / 1.0)
+    names = {"gaussian APF": "gaussian", "quadratic APF": "quadratic", "RH-APF hybrid": "hybrid"}
+    rows = []
+    for t_row in ctx.tables["table_4_2_saturated_motorboat"]:
+        r = runs[t_row["u_max"]][names[t_row["method"]]]
+        rows.append([f"{t_row['u_max']:g}", t_row["method"], _fmt(t_row["t_f"], 2), _fmt(r.t_f, 2),
+                     _fmt(t_row["total_distance"]), _fmt(r.total_distance), _fmt(t_row["x_distance_from_goal"]),
+                     _fmt(r.x_distance_from_goal), _fmt(r.final_speed), _fmt(t_row["total_run_time_s"], 3),
+                     _fmt(r.compute.total_s, 3)])
+    table = _table(["U_max", "method", "thesis t_f", "our t_f", "thesis distance", "our distance",
+                    "thesis x-dist", "our x-dist", "our final speed", "thesis run time", "our run time"], rows)
+    extra_rows = []
+    for u, rr in runs.items():
+        h, o, th, hn = rr["hybrid"], rr["ocp"], rr["thesis"], rr["hybrid_none"]
+        amax = float(np.max(np.hypot(th.controls["accel_x"], th.controls["accel_y"])))
+        ocp_solve = o.compute.solve_s
+        extra_rows.append([f"{u:g}", f"{o.t_f:.3f}", f"{h.t_f:.2f} ({h.t_f / o.t_f:.3f})",
+                           f"{h.x_distance_from_goal:.2f} / {h.final_speed:.2f}",
+                           f"{h.compute.per_step_median_s * 1e3:.1f} / {h.compute.per_step_max_s * 1e3:.1f} ms",
+                           f"{ocp_solve * 1e3:.0f} ms ({ocp_solve / h.compute.per_step_median_s:.0f}x)",
+                           str(h.counters["fallback_steps"]),
+                           f"{hn.status}: {hn.t_f:.2f} s, x-dist {hn.x_distance_from_goal:.2f}",
+                           f"{th.t_f:.2f} s, speed {th.final_speed:.1f}, max |a| {amax:.1f}"])
+    table2 = _table(["U_max", "OCP min time [s] (N = 60)", "sound hybrid t_f (ratio)",
+                     "hybrid x-dist / final speed", "hybrid per step median / max", "one OCP solve (ratio)",
+                     "fallbacks", "sound hybrid, planner ignores the current", "thesis formulation (Listing B.8)"],
+                    extra_rows)
+    panels = [(f"U_max = {u}", [("hybrid", rr["hybrid"]), ("quadratic APF", rr["quadratic"]),
+                                ("Gaussian APF", rr["gaussian"]), ("OCP", rr["ocp"])]) for u, rr in runs.items()]
+    fig = ctx.figure("fig_4_5_saturated_motorboat.png")
+    plot_panels(load_scenario(problem_path("thesis/motorboat.toml")), panels, fig,
+                title="Fig. 4.5 analogue: hybrid, APFs and OCP, saturated motorboat")
+    notes = (
+        f"The physical bound: a boat with |a| <= 1 m/s^2 needs at least 2 sqrt(d / a) = {bound:.2f} s to go {d:.2f} m "
+        "from rest to rest with no current; the thesis's hybrid reports 26.36 s at U_max = 0, which no such boat can "
+        "do, as its author suspected. The cause is Listing B.8's saturation: it bounds delta-v per RH step while "
+        "the step length tf/N is a decision variable, so a short step buys any acceleration. Our thesis-formulation "
+        "column runs that NLP (delta-v <= 0.5 per step, free tf, terminal constraint at the APF's intermediate "
+        "state, planner without the current): its accelerations exceed 1 m/s^2 many times over and it does not stop "
+        "at the goal; we do not reproduce its 26.36 s because Listing B.8 calls a constraint function it does not "
+        "print. Our sound hybrid bounds the thrust itself, plans with the current known, brakes along "
+        "v_des = sqrt(2 eta a_brake d) and captures the goal in every case, within the ratio shown of the OCP's "
+        "minimum time and never below the bound. Per-step compute is the NLP solve per update (warm-started with the "
+        "previous plan's primal and dual values shifted by one step), against one default OCP solve of the same "
+        "scenario.")
+    return (f"## Table 4.2: Comparison of hybrid algorithm performance with baseline APF data for saturated motorboat "
+            f"case study\n\n{table}\n\nBeside the OCP, and the two formulations:\n\n{table2}\n\n{notes}\n\n"
+            f"![Fig. 4.5 analogue](figures/{os.path.basename(fig)})\n")
+
+
+def section_table_4_3(ctx: Context) -> str:
+    from .api import solve
+    from .plots import plot_panels
+    from .scenario import load_scenario
+    from .studies import sailboat_apf_study, sailboat_overrides, thesis_file
+    ctx.log("Table 4.3: sailboat APF and hybrid")
     runs = sailboat_apf_study(log=ctx.log)
+    path = thesis_file("sailboat_table_3_1.toml")
+    hyb, hyb_goal, ocp = {}, {}, {}
+    for u in runs:
+        ov = sailboat_overrides(u)
+        ocp[u] = solve(load_scenario(path, ov), "ocp")
+        hyb[u] = solve(load_scenario(path, ov), "hybrid")
+        hyb_goal[u] = solve(load_scenario(path, ov + ["mission.finish=goal", "mission.t_max=120"]), "hybrid")
     rows = []
     for t_row in ctx.tables["table_4_3_sailboat"]:
-        if t_row["method"] != "quadratic APF":
-            rows.append([f"{t_row['u_max']:g}", t_row["method"], _fmt(t_row["t_f"], 1),
-                         _fmt(t_row["total_distance"]), _fmt(t_row["x_distance_from_goal"]),
-                         _fmt(t_row["total_run_time_s"], 3), "issue 5 (not yet)", "–", "–", "–"])
-            continue
-        r = runs[t_row["u_max"]][1]
-        rows.append([f"{t_row['u_max']:g}", t_row["method"], _fmt(t_row["t_f"], 1), _fmt(t_row["total_distance"]),
-                     _fmt(t_row["x_distance_from_goal"]), _fmt(t_row["total_run_time_s"], 3), _fmt(r.t_f, 1),
-                     _fmt(r.total_distance), _fmt(r.x_distance_from_goal), _fmt(r.compute.total_s, 3)])
-    table = _table(["U_max", "method", "thesis t_f", "thesis distance", "thesis x-dist", "thesis run time",
-                    "our t_f", "our distance", "our x-dist", "our run time"], rows)
-    fig = ctx.figure("fig_4_6_sailboat_apf.png")
-    plot_panels(load_scenario(thesis_file("sailboat_table_3_1.toml")),
-                [("sailboat APF (Listing B.2), sandbars scaled with U_max",
-                  [(f"U_max = {u}", r) for u, (_, r) in runs.items()])], fig,
-                title="Fig. 4.6 analogue (APF part): sailboat APF over U_max")
-    notes = ("The Listing B.2 APF (K = 1, Q = I/500, dt = 0.1 s) with the sandbars scaled as that Listing scales "
-             "them, U_sbar,max = (0.2, 0.25, 0.1) U_max. Our transit times and x-distances from the goal come within "
-             "a few tenths of a second and about 1.5 m of the thesis's, which confirms the port of Listing B.2. For U_max > 0 the thesis's total "
-             "distances are 15-40 m longer than ours although the end points agree; the Listings do not show how "
-             "it summed the path. The hybrid rows come with the RH-APF (issue 5).")
+        u = t_row["u_max"]
+        r = runs[u][1] if t_row["method"] == "quadratic APF" else hyb[u]
+        rows.append([f"{u:g}", t_row["method"], _fmt(t_row["t_f"], 1), _fmt(r.t_f, 2), _fmt(t_row["total_distance"]),
+                     _fmt(r.total_distance), _fmt(t_row["x_distance_from_goal"]), _fmt(r.x_distance_from_goal),
+                     _fmt(r.final_speed), _fmt(t_row["total_run_time_s"], 3), _fmt(r.compute.total_s, 3)])
+    table = _table(["U_max", "method", "thesis t_f", "our t_f", "thesis distance", "our distance", "thesis x-dist",
+                    "our x-dist", "our final speed", "thesis run time", "our run time"], rows)
+    rows2 = [[f"{u:g}", f"{ocp[u].t_f:.3f}", f"{hyb[u].status}: {hyb[u].t_f:.2f} s, x-dist "
+              f"{hyb[u].x_distance_from_goal:.2f}, speed {hyb[u].final_speed:.2f}",
+              f"{hyb_goal[u].status}: {hyb_goal[u].t_f:.2f} s, x-dist {hyb_goal[u].x_distance_from_goal:.2f}, "
+              f"speed {hyb_goal[u].final_speed:.2f}", str(hyb[u].counters["fallback_steps"]),
+              f"{hyb[u].compute.per_step_median_s * 1e3:.1f} ms"] for u in runs]
+    table2 = _table(["U_max", "OCP min time [s]", "hybrid, run ends at the far bank", "hybrid, run ends at B",
+                     "fallbacks (bank run)", "per step (median)"], rows2)
+    fig = ctx.figure("fig_4_6_sailboat.png")
+    plot_panels(load_scenario(path), [(f"U_max = {u}", [("hybrid", hyb[u]), ("APF (Listing B.2)", runs[u][1]),
+                                                       ("OCP", ocp[u])]) for u in runs], fig,
+                title="Fig. 4.6 analogue: sailboat hybrid, APF and OCP")
+    notes = ("APF rows: Listing B.2 (K = 1, Q = I/500, dt = 0.1 s) with the sandbars scaled as that Listing scales "
+             "them, U_sbar,max = (0.2, 0.25, 0.1) U_max; our transit times and x-distances come within a few tenths "
+             "of a second and about 1.5 m of the thesis's, which confirms the port. For U_max > 0 the thesis's "
+             "total distances are 15-40 m longer than ours although the end points agree; the Listings do not show "
+             "how it summed the path. Hybrid rows: our sound formulation, planning over the sail's convexified push "
+             "set (mapped back to sail angle and drag) with the braking speed from the push circle and drag, so the "
+             "boat arrives at rest where the thesis's never did. Where the run ends at the first touch of the far "
+             "bank, a boat pushed to the bank early ends there; letting it run on to B (second column) shows "
+             "whether it can still get there. We report every case as measured.")
     return (f"## Table 4.3: Comparison of hybrid algorithm performance with baseline APF data for sailboat case "
-            f"study (APF rows)\n\n{table}\n\n{notes}\n\n![Fig. 4.6 analogue](figures/{os.path.basename(fig)})\n")
+            f"study\n\n{table}\n\n{table2}\n\n{notes}\n\n![Fig. 4.6 analogue](figures/{os.path.basename(fig)})\n")
 
 
 SECTIONS = [section_table_3_1, section_table_3_2, section_3_3, section_table_3_4, section_table_3_5,
-            section_continuous, section_table_4_3]
+            section_continuous, section_table_4_1, section_table_4_2, section_table_4_3]
 
 
 def reproduce(out: str = "out", quick: bool = False, log=print) -> str:

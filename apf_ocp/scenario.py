@@ -224,16 +224,16 @@ class HybridSettings:
     intermediate goal).  ``current_knowledge`` is the planner's model of the
     current.  ``gain`` caps v_des at gain * |grad phi|.
     """
-    horizon: float = 1.5
+    horizon: float = 2.0
     step: float = 0.5
-    dt: float = 0.1
+    dt: float = 0.25
     solver: str = "ipopt"
     max_iter: int = 100
     time_budget_s: float = 1.0
     formulation: str = "sound"
     current_knowledge: Any = "full"
     gain: float = 100.0
-    brake_margin: float = 0.8
+    brake_margin: float = 0.85
     velocity_weight: float = 1.0
     thesis_dv_max: float = 0.5
 

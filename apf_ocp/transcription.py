@@ -180,7 +180,9 @@ class MultipleShooting:
         viol = float(np.max(np.concatenate([self.lbg - gval, gval - self.ubg, [0.0]])))
         viol = max(viol, float(np.max(np.concatenate([self.lbw - w, w - self.ubw, [0.0]]))))
         states, controls, t_f = self.unpack(w)
-        status = str(stats.get("return_status", stats.get("unified_return_status", "")))
+        status = stats.get("return_status", "")
+        if not isinstance(status, str):  # fatrop reports a number
+            status = str(stats.get("unified_return_status", status))
         return Solution(states, controls, t_f, w, np.asarray(out["lam_x"]).ravel(),
                         np.asarray(out["lam_g"]).ravel(), bool(stats.get("success", False)), status,
                         int(stats.get("iter_count", 0)), solve_s, float(out["f"]), viol)

@@ -24,13 +24,13 @@ from ..model import Model
 from ..vehicles import KinematicSailboat, Motorboat, Sailboat
 
 
-def _apf_delta_v_function(model: Model) -> ca.Function:
-    """delta_v(x) -> (dv, updated, saturated): steps 1-3 above as one SX Function."""
+def apf_delta_v(model: Model, x, grad):
+    """Steps 1-3 above as SX expressions of the state ``x`` and the potential's
+    gradient ``grad`` at x: (dv, updated, saturated).  The one place the APF law
+    is written; the simulator's law and the differentiable rollout both use it."""
     sc = model.scenario
     apf = sc.apf
-    x = ca.SX.sym("x", model.nx)
     r = x[:2]
-    grad = model.grad_phi(r)
     believed_current = model.planner_current(r)
     v = x[2:4] + believed_current
     dv = -apf.gain * grad - v
@@ -48,6 +48,13 @@ def _apf_delta_v_function(model: Model) -> ca.Function:
         ndv = ca.norm_2(dv)
         saturated = ndv > limit
         dv = ca.if_else(saturated, dv * limit / ca.fmax(ndv, 1e-300), dv)
+    return dv, updated, saturated
+
+
+def _apf_delta_v_function(model: Model) -> ca.Function:
+    """x -> (dv, updated, saturated) with the compiled potential's gradient."""
+    x = ca.SX.sym("x", model.nx)
+    dv, updated, saturated = apf_delta_v(model, x, model.grad_phi(x[:2]))
     return ca.Function("apf_delta_v", [x], [dv, updated, saturated], ["x"], ["dv", "updated", "saturated"])
 
 
@@ -77,7 +84,7 @@ class APFGuidance:
         self._slow_steps = 0
         self._reversals = []  # step numbers of delta-v reversals
         self._previous_dv = None
-        self._escaping = False
+        self._oscillating = False
         self.goal = np.asarray(self.scenario.goal, float)
         self.limit = (self.scenario.vehicle.accel_max * self.dt
                       if apf.saturate and math.isfinite(getattr(self.scenario.vehicle, "accel_max", math.inf))
@@ -105,8 +112,9 @@ class APFGuidance:
         self._previous_dv = dv
         self._reversals = [j for j in self._reversals if k - j < apf.stall_window]
         oscillating = len(self._reversals) >= 3
-        if oscillating and len(self._reversals) == 3:
+        if oscillating and not self._oscillating:  # count an episode once, when it starts
             c["oscillations"] += 1
+        self._oscillating = oscillating
         if (stalled or oscillating) and far:
             self._escape_left = apf.stall_window  # an escape lasts one window
         self._escape_left = max(0, getattr(self, "_escape_left", 0) - 1)
