@@ -368,7 +368,10 @@ def section_table_4_1(ctx: Context) -> str:
     from .scenario import load_scenario
     path = problem_path("thesis/motorboat.toml")
     rows, by_delta = [], {}
-    for t_row in ctx.tables["table_4_1_rh_apf_horizon_and_step"]["rows"]:
+    table_rows = ctx.tables["table_4_1_rh_apf_horizon_and_step"]["rows"]
+    if ctx.quick:  # the delta = 0.5 s rows (the thesis's choice) and each delta's shortest horizon
+        table_rows = [r for r in table_rows if r["delta"] == 0.5 or r["h"] == r["delta"]]
+    for t_row in table_rows:
         d, h = t_row["delta"], t_row["h"]
         ctx.log(f"Table 4.1: hybrid, delta = {d}, h = {h}")
         sc = load_scenario(path, ["stream.u_max=5", f"hybrid.step={d}", f"hybrid.horizon={h}"])
