@@ -27,7 +27,7 @@ def timed(fn, repeats: int):
 def bench_ocp(scenario, repeats: int = 5) -> dict:
     """Build, one cold solve from the default guess (starts = 1), the default solve
     (its search for the best optimum included) and a warm start from the optimum."""
-    from .ocp import build_ocp, solve_problem
+    from .ocp import build_ocp, seed_build_s, solve_problem
     problem, build = timed(lambda: build_ocp(scenario), 1)
     solve_problem(problem, starts=1)  # builds the seeding NLP once, outside the timings
     (single, _), t_single = timed(lambda: solve_problem(problem, starts=1), repeats)
@@ -37,15 +37,10 @@ def bench_ocp(scenario, repeats: int = 5) -> dict:
     (warm, _), t_warm = timed(lambda: solve_problem(problem, **warm_args), repeats)
     return {"nodes": problem.nodes, "solver": problem.settings.solver,
             "discretization": problem.settings.discretization,
-            "build_s": build["median_s"] + _seed_build_s(problem),
+            "build_s": build["median_s"] + seed_build_s(problem),
             "single_start": {"t_f": single.t_f, "success": single.success, **t_single},
             "default": {"t_f": best.t_f, "success": best.success, "solves": len(sols), **t_default},
             "warm": {"t_f": warm.t_f, "iterations": warm.iterations, **t_warm}}
-
-
-def _seed_build_s(problem) -> float:
-    """Build time of the NLPs the default solve adds (relaxed seed, coarse grid)."""
-    return sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
 
 
 def bench_method(scenario, method: str, repeats: int = 3) -> dict:
@@ -135,7 +130,10 @@ def format_suite(out: dict) -> str:
         lines.append(f"fitting {key}: build {r['build_s']:.2f} s, solve {r['solve_s']:.2f} s ({r['iterations']} it, "
                      f"{r['status']}), cost {r['initial_cost']:.0f} -> {r['cost']:.0f}")
     if "ocp_scaling" in out:
-        sc = out["ocp_scaling"]
-        lines.append("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
-                     + f"; log-log slope {sc['loglog_slope']:.2f}")
+        lines.append(format_scaling(out["ocp_scaling"]))
     return "\n".join(lines)
+
+
+def format_scaling(sc: dict) -> str:
+    return ("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
+            + f"; log-log slope {sc['loglog_slope']:.2f}")

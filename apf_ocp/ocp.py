@@ -66,17 +66,22 @@ def thesis_step(model: Model, scale: float, accel=None, nu=None) -> ca.Function:
     dT = ca.SX.sym("dT")
     # the vehicle's own acceleration (no current term)
     a = model.dynamics(x, u)[2:4] if accel is None else accel(x, u)
-    ax, ay = a[0], a[1]
+    x_next = parabolic_stream_step(x, a[0], a[1], dT, h, vrm)
+    return ca.Function("thesis_step", [x, u, dT], [x_next], ["x", "u", "dt"], ["x_next"])
+
+
+def parabolic_stream_step(x, ax, ay, dT, h, vrm):
+    """One step of constant acceleration (ax, ay) in the parabolic stream of width
+    h and peak vrm: Eq. A.3, A.7 and A.10, the exact integral of
+    4 vrm y(t)(h - y(t))/h^2 along y(t) = y0 + v0 t + ay t^2/2 (Listings B.1, B.6, B.8)."""
     x0, y0, u0, v0 = x[0], x[1], x[2], x[3]
-    # integral of y(t)(h - y(t)) over the step, y(t) = y0 + v0 t + ay t^2 / 2      (Eq. A.9-A.10)
     stream_integral = (h * (y0 * dT + v0 * dT ** 2 / 2 + ay * dT ** 3 / 6)
                        - (y0 ** 2 * dT + y0 * v0 * dT ** 2 + (v0 ** 2 + y0 * ay) * dT ** 3 / 3
                           + v0 * ay * dT ** 4 / 4 + ay ** 2 * dT ** 5 / 20))
-    x_next = ca.vertcat(x0 + dT * (u0 + dT / 2 * ax) + 4 * vrm / h ** 2 * stream_integral,
-                        y0 + dT * (v0 + dT / 2 * ay),
-                        u0 + dT * ax,
-                        v0 + dT * ay)
-    return ca.Function("thesis_step", [x, u, dT], [x_next], ["x", "u", "dt"], ["x_next"])
+    return ca.vertcat(x0 + dT * (u0 + dT / 2 * ax) + 4 * vrm / h ** 2 * stream_integral,
+                      y0 + dT * (v0 + dT / 2 * ay),
+                      u0 + dT * ax,
+                      v0 + dT * ay)
 
 
 @dataclass
@@ -322,11 +327,7 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
     how = strategy(problem)
     if how == "relaxed":
         relaxed = relaxed_problem(problem)
-        sols = []
-        for label, guess in guesses(relaxed, n):
-            sol = relaxed.nlp.solve(p, guess)
-            sol.extra["guess"] = f"relaxed: {label}"
-            sols.append(sol)
+        sols = _solve_guesses(relaxed, p, guesses(relaxed, n), "relaxed: ")
         best = _best(sols)
         controls = problem.scenario.vehicle.relaxation(problem.scenario.wind).to_controls(best.controls)
         sol = problem.nlp.solve(p, problem.nlp.pack(best.states, controls, best.t_f))
@@ -340,18 +341,10 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         sol.extra["guess"] = "APF rollout"
         return sol, [sol]
     if n == 1 or problem.nodes <= 10:
-        sols = []
-        for label, guess in guesses(problem, n):
-            sol = problem.nlp.solve(p, guess)
-            sol.extra["guess"] = label
-            sols.append(sol)
+        sols = _solve_guesses(problem, p, guesses(problem, n))
         return _best(sols), sols
     coarse = coarse_problem(problem)
-    sols = []
-    for label, guess in guesses(coarse, n):
-        sol = coarse.nlp.solve(p, guess)
-        sol.extra["guess"] = f"coarse N={coarse.nodes}: {label}"
-        sols.append(sol)
+    sols = _solve_guesses(coarse, p, guesses(coarse, n), f"coarse N={coarse.nodes}: ")
     ranked = sorted((s for s in sols if s.success), key=lambda s: s.t_f) or sols
     refined = []
     for s in ranked[:REFINE]:
@@ -380,6 +373,20 @@ def apf_guess(problem: OCPProblem) -> np.ndarray:
         problem.nlp.ubw[problem.nlp._u_index[0].start:problem.nlp._u_index[0].stop]
     controls = np.clip(roll.controls[idx], lbu, ubu)
     return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
+
+
+def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix=""):
+    sols = []
+    for label, guess in guesses_list:
+        sol = problem.nlp.solve(p, guess)
+        sol.extra["guess"] = prefix + label
+        sols.append(sol)
+    return sols
+
+
+def seed_build_s(problem: OCPProblem) -> float:
+    """Build time of the NLPs the default solve adds (relaxed seed, coarse grid)."""
+    return sum(q.build_s for q in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if q)
 
 
 def _best(sols):
@@ -447,8 +454,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
              "solver": settings.solver}
     from dataclasses import asdict
     solve_s = sum(s.solve_s for s in sols)
-    seed_build = sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
-    res = build_result("ocp", model, t, states, best.controls, control_t, build_s=problem.build_s + seed_build,
+    res = build_result("ocp", model, t, states, best.controls, control_t,
+                       build_s=problem.build_s + seed_build_s(problem),
                        solve_s=solve_s, step_times=[], iterations=sum(s.iterations for s in sols),
                        ended="plan", settings={"ocp": asdict(settings)}, extra=extra, status=status,
                        message=message)

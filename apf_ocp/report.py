@@ -57,7 +57,7 @@ def _ocp_runs(ctx: Context) -> dict:
     if "ocp" in ctx.results:
         return ctx.results["ocp"]
     from .bench import timed
-    from .ocp import build_ocp, ocp_result, solve_problem
+    from .ocp import build_ocp, ocp_result, seed_build_s, solve_problem
     from .scenario import load_scenario
     path = problem_path("thesis/sailboat_table_3_1.toml")
     repeats = 3 if ctx.quick else 7
@@ -72,7 +72,7 @@ def _ocp_runs(ctx: Context) -> dict:
         warm_args = dict(w0=best.w, lam=(best.lam_w, best.lam_g), warm=True)
         (warm, _), t_warm = timed(lambda: solve_problem(problem, **warm_args), repeats)
         result = ocp_result(problem, best, sols)
-        seed_build = sum(p.build_s for p in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if p)
+        seed_build = seed_build_s(problem)
         runs[key] = {"scenario": sc, "result": result, "best": best, "single": single, "warm": warm,
                      "single_iterations": sum(x.iterations for x in single_sols),
                      "t_default": t_default, "t_single": t_single, "t_warm": t_warm,

@@ -87,10 +87,9 @@ def main(argv=None):
     if not args.quick:
         print("scaling with nodes ...", file=sys.stderr)
         out["scaling"] = scaling(load_scenario(path))
-    text = json.dumps(out, indent=1)
     if args.json:
-        with open(args.json, "w") as fh:
-            fh.write(text + "\n")
+        from apf_ocp.results import write_text_atomic
+        write_text_atomic(args.json, json.dumps(out, indent=1) + "\n")
     print(summary(out))
 
 
@@ -114,9 +113,8 @@ def summary(out):
         lines.append(f"fresh process, build included: rockit {r['total_s']:.3f} s (t_f {r['t_f']:.4f}), ours "
                      f"{o['total_s']:.3f} s (t_f {o['t_f']:.4f}): x{out['rockit_speedup_total']:.1f}")
     if "scaling" in out:
-        sc = out["scaling"]
-        lines.append("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
-                     + f"; log-log slope {sc['loglog_slope']:.2f}")
+        from apf_ocp.bench import format_scaling
+        lines.append(format_scaling(out["scaling"]))
     return "\n".join(lines)
 
 

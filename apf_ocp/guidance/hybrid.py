@@ -232,7 +232,7 @@ class ThesisRH:
     the APF's intermediate state (the APF rollout in a current-free planner)."""
 
     def __init__(self, scenario):
-        from ..ocp import parabolic_part
+        from ..ocp import parabolic_part, parabolic_stream_step
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.scenario = scenario
@@ -241,13 +241,7 @@ class ThesisRH:
         stream = parabolic_part(scenario.current)
         h, vrm = (stream.width, hyb.knowledge_scale * stream.u_max) if stream else (1.0, 0.0)
         x, dv, dT = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT")
-        ax, ay = dv[0] / dT, dv[1] / dT
-        x0, y0, u0, v0 = x[0], x[1], x[2], x[3]
-        integral = (h * (y0 * dT + v0 * dT ** 2 / 2 + ay * dT ** 3 / 6)
-                    - (y0 ** 2 * dT + y0 * v0 * dT ** 2 + (v0 ** 2 + y0 * ay) * dT ** 3 / 3
-                       + v0 * ay * dT ** 4 / 4 + ay ** 2 * dT ** 5 / 20))
-        x_next = ca.vertcat(x0 + dT * (u0 + dT / 2 * ax) + 4 * vrm / h ** 2 * integral,
-                            y0 + dT * (v0 + dT / 2 * ay), u0 + dv[0], v0 + dv[1])
+        x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM
         step = ca.Function("listing_b8_step", [x, dv, dT], [x_next])
         m = hyb.thesis_dv_max
         self.N = hyb.nodes
