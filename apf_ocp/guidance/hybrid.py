@@ -190,11 +190,11 @@ class HybridGuidance:
             seg = self.plan(x)
             if seg is None:  # APF fallback for this step
                 self.counters["fallbacks"] += 1
-                n = hyb.applied
+                n = max(1, int(round(hyb.step / sc.apf.dt)))  # APF steps lasting one hybrid step
                 seg_u, seg_dt = [], []
                 xx = x
-                for _ in range(n):
-                    u = self.apf(t, xx)
+                for k in range(n):
+                    u = self.apf(t + k * sc.apf.dt, xx)
                     seg_u.append(u)
                     seg_dt.append(sc.apf.dt)
                     xx = np.asarray(self.plant.step(xx, u, sc.apf.dt)).ravel()
