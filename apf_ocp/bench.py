@@ -78,13 +78,14 @@ def scaling(scenario, nodes=(25, 50, 100, 200, 400), repeats: int = 3) -> dict:
     for n in nodes:
         problem = build_ocp(scenario, nodes=n)
         solve_problem(problem, starts=1)
-        (sol, _), t = timed(lambda: solve_problem(problem, starts=1), repeats)
-        its = sol.iterations
+        (sol, sols), t = timed(lambda: solve_problem(problem, starts=1), repeats)
+        its = sum(s.iterations for s in sols)  # the relaxed seed's and the polish's
         rows.append({"nodes": n, "t_f": sol.t_f, "success": sol.success, "solve_s": t["median_s"],
                      "iterations": its, "build_s": problem.build_s})
     x = np.log([r["nodes"] for r in rows])
     slope = float(np.polyfit(x, np.log([r["solve_s"] for r in rows]), 1)[0])
-    return {"rows": rows, "loglog_slope": slope}
+    per_it = float(np.polyfit(x, np.log([r["solve_s"] / max(1, r["iterations"]) for r in rows]), 1)[0])
+    return {"rows": rows, "loglog_slope": slope, "loglog_slope_per_iteration": per_it}
 
 
 def run_suite(quick: bool = False, log=print) -> dict:
@@ -135,5 +136,6 @@ def format_suite(out: dict) -> str:
 
 
 def format_scaling(sc: dict) -> str:
-    return ("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms" for r in sc["rows"])
-            + f"; log-log slope {sc['loglog_slope']:.2f}")
+    return ("scaling: " + ", ".join(f"N={r['nodes']}: {r['solve_s'] * 1e3:.0f} ms ({r['iterations']} it)"
+                                    for r in sc["rows"])
+            + f"; log-log slope {sc['loglog_slope']:.2f} (per iteration {sc['loglog_slope_per_iteration']:.2f})")
