@@ -20,9 +20,15 @@ def thesis_tables() -> dict:
 
 
 def problem_path(relative: str) -> str:
-    """Path of a shipped scenario file, e.g. ``problem_path("thesis/motorboat.toml")``."""
-    path = resources.files("apf_ocp.problems").joinpath(relative)
-    return os.fspath(path)
+    """Path of a shipped scenario file, e.g. ``problem_path("thesis/motorboat.toml")``.
+
+    Installed, the files live in the package as ``apf_ocp.problems``; in a source
+    checkout (``apf_ocp`` imported from the repository) they are ``problems/``."""
+    try:
+        return os.fspath(resources.files("apf_ocp.problems").joinpath(relative))
+    except ModuleNotFoundError:
+        here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        return os.path.join(here, "problems", relative)
 
 
 @dataclass
