@@ -419,8 +419,11 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     x0 = initial_state(sc)
     truth = propagate(model, x0, best.controls, best.t_f)
     goal = goal_state(sc)
+    miss = truth[-1][:2] - goal[:2]
+    if settings.free_final_x:  # only the far bank's y is a target
+        miss = miss[1:]
     check = {"final_state": truth[-1].tolist(),
-             "position_error": float(np.linalg.norm(truth[-1][:2] - goal[:2])),
+             "position_error": float(np.linalg.norm(miss)),
              "integrator": f"RK4, {CHECK_SUBSTEPS} substeps per interval, true current"}
     if sc.vehicle.has_velocity_state:
         check["velocity_error"] = float(np.linalg.norm(truth[-1][2:4] - goal[2:4]))

@@ -359,7 +359,8 @@ def section_continuous(ctx: Context) -> str:
                 fig, title="Fig. 3.17 analogue: motorboat trajectories under continuous control")
     fig18 = ctx.figure("fig_3_18_continuous_histories.png")
     plot_time_histories(runs[2][1], fig18, title="Fig. 3.18 analogue: continuous control, U_max = 5")
-    notes = ("Listing B.3's settings: Q = I/2.5, K_d = 3, dt = 0.1 s, unsaturated, the current known and its "
+    notes = ("Listing B.3's settings: Q = I/2.5, K_d = 3, dt = 0.1 s, unsaturated (its first thrust is about 240 "
+             "m/s^2, so its t_f is not comparable with the 1 m/s^2 boat's 28.56 s bound), the current known and its "
              "time derivative along the path compensated with the compiled current's exact Jacobian. The run "
              "ends at the far bank (finish_tol 0.1 m), so the position error is that tolerance; the velocity "
              "potential decays as exp(-2 K_d t) (tests/test_continuous.py).")
@@ -395,9 +396,11 @@ def section_table_4_1(ctx: Context) -> str:
                 [(f"delta = {d:g} s", items) for d, items in by_delta.items()], fig,
                 title="Figs. 4.2-4.4 analogue: RH-APF trajectories over horizon h and step delta (U_max = 5)")
     notes = ("The saturated motorboat (accel_max = 1 m/s^2) at U_max = 5, our sound formulation (planner knows the "
-             "current, RH intervals of 0.25 s). Unlike the thesis's, our t_f does not depend much on h: every run "
-             "brakes into the goal, and a longer horizon only sees the braking earlier. Our per-step compute grows "
-             "with h (more intervals), as the thesis's does.")
+             "current, RH intervals of 0.25 s). Unlike the thesis's, our t_f depends little on h up to h = 5 s: "
+             "every such run brakes into the goal. The 10 s horizons come to rest a few metres short of B and stay "
+             "there until t_max (600 s): with the potential's weight so small near the goal, resting there is "
+             "cheaper for the cost-to-go than the last approach; a limit of the formulation we report as measured. "
+             "Our per-step compute grows with h (more intervals), as the thesis's does.")
     return (f"## Table 4.1: Effects of varying time step and horizon for RH-APF hybrid algorithm\n\n{table}\n\n"
             f"{notes}\n\n![Figs. 4.2-4.4 analogue](figures/{os.path.basename(fig)})\n")
 
@@ -525,7 +528,9 @@ def section_table_4_3(ctx: Context) -> str:
              "set (mapped back to sail angle and drag) with the braking speed from the push circle and drag, so the "
              "boat arrives at rest where the thesis's never did. Where the run ends at the first touch of the far "
              "bank, a boat pushed to the bank early ends there; letting it run on to B (second column) shows "
-             "whether it can still get there. We report every case as measured.")
+             "whether it can still get there. At U_max = 10 the NLP fails on most updates and the Listing B.2 APF "
+             "that takes over accelerates without bound (the undamped sailboat; the plant has no banks), which is "
+             "the huge distance in that row: this case is not solved. We report every case as measured.")
     return (f"## Table 4.3: Comparison of hybrid algorithm performance with baseline APF data for sailboat case "
             f"study\n\n{table}\n\n{table2}\n\n{notes}\n\n![Fig. 4.6 analogue](figures/{os.path.basename(fig)})\n")
 

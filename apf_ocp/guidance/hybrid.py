@@ -8,7 +8,7 @@ Every step of length delta:
    by delta (the first time, from the APF's rollout);
 2. its first delta seconds of control are applied to the plant;
 3. if it failed, ran out of iterations or of its time budget, the APF law
-   steers for that step instead (``counters['fallbacks']``).
+   steers for that step instead (``counters['fallback_steps']`` in the result).
 
 "sound" formulation (fixed horizon h, thrust bounded as acceleration):
 
@@ -133,6 +133,8 @@ class HybridGuidance:
         self.scenario = scenario
         hyb = scenario.hybrid
         tic = time.perf_counter()
+        if not isinstance(scenario.vehicle, (Motorboat, Sailboat)):
+            raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
         self.plant = compile_model(scenario)
         self.apf = APFGuidance(self.plant)
         if hyb.formulation == "thesis":
