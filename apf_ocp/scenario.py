@@ -235,6 +235,7 @@ class HybridSettings:
     gain: float = 100.0
     brake_margin: float = 0.85
     velocity_weight: float = 1.0
+    progress_weight: float = 0.0
     thesis_dv_max: float = 0.5
 
     def __post_init__(self):
@@ -255,6 +256,7 @@ class HybridSettings:
         _number(self.gain, "hybrid.gain", positive=True)
         _number(self.brake_margin, "hybrid.brake_margin", positive=True, hi=1.0)
         _number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True)
+        _number(self.progress_weight, "hybrid.progress_weight", nonnegative=True)
         _number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True)
 
     @property
@@ -438,7 +440,7 @@ class _Table:
 TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "apf", "ocp",
             "continuous", "hybrid")
 HYBRID_KEYS = ("horizon", "step", "dt", "solver", "max_iter", "time_budget_s", "formulation",
-               "current_knowledge", "gain", "brake_margin", "velocity_weight", "thesis_dv_max")
+               "current_knowledge", "gain", "brake_margin", "velocity_weight", "progress_weight", "thesis_dv_max")
 CONTINUOUS_KEYS = ("kd", "Q", "dt", "current_knowledge", "saturate")
 OCP_KEYS = ("nodes", "solver", "discretization", "substeps", "knows_current", "starts", "initial_guess",
             "banks", "t_f_guess", "t_f_max", "max_iter", "tol", "free_final_x")

@@ -55,7 +55,8 @@ class MultipleShooting:
     ``lbu``/``ubu`` box the controls, ``lbx``/``ubx`` the states (banks),
     ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm).
     With ``free_time`` the final time is a variable in [t_min, t_max]; the cost
-    is T + ``terminal_cost(x_N, p)``.  ``terminal`` = "fixed" pins x_N to the goal
+    is T + ``terminal_cost(x_N, p)`` (+ the sum of ``stage_cost(x_k, p) T/N`` over
+    the nodes k = 1..N, when given).  ``terminal`` = "fixed" pins x_N to the goal
     parameter, except the state indices in ``free_terminal``.  Parameters
     p = [x_start, x_goal, extra...].
     """
@@ -63,7 +64,7 @@ class MultipleShooting:
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
-                 free_terminal=()):
+                 free_terminal=(), stage_cost=None):
         tic = time.perf_counter()
         self.nx, self.nu, self.N = nx, nu, nodes
         self.solver_name = solver
@@ -123,6 +124,9 @@ class MultipleShooting:
         cost = Z[0][nx] if fixed_time is None else 0
         if terminal_cost is not None:
             cost = cost + terminal_cost(xN, p)
+        if stage_cost is not None:  # sum over the nodes after the first, times the interval length
+            for k in range(1, N + 1):
+                cost = cost + stage_cost(Z[k][:nx], p) * Z[k][nx] / N
         self.lbw, self.ubw = np.array(lbw, float), np.array(ubw, float)
         self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
         nlp = {"x": ca.vertcat(*w), "p": p, "f": cost, "g": ca.vertcat(*g)}

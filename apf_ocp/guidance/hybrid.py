@@ -116,8 +116,12 @@ class SoundRH:
         if scenario.width is not None:
             lbx[1], ubx[1] = 0.0, scenario.width
         opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
+        def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
+            return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
+
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                                     terminal="free", terminal_cost=ctg, fixed_time=hyb.horizon,
+                                    stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
         self.step_fn = step
         self.build_s = time.perf_counter() - tic
