@@ -164,6 +164,7 @@ class SailInversion:
 
     TOL = 1e-8
     ITERATIONS = 12
+    STARTS = 6  # circle inverses (up to 4 drags), the fallback, the previous solution, mid-range
 
     def __init__(self, model: Model):
         sc = model.scenario
@@ -177,6 +178,7 @@ class SailInversion:
             lo[1] = hi[1] = 0.0
         self.lo, self.hi = np.array(lo, float), np.array(hi, float)
         self.fn = self._newton_function(model)
+        self.fn_many = self.fn.map(self.STARTS)
         self.relaxation = sc.vehicle.relaxation(sc.wind)
         self.previous = None
 
@@ -238,20 +240,21 @@ class SailInversion:
         starts.append(0.5 * (np.where(np.isfinite(self.lo), self.lo, 0) + np.where(np.isfinite(self.hi),
                                                                                    self.hi, 0)))
         tol = self.TOL * (1.0 + float(np.linalg.norm(target)))
-        best, best_res = fallback, math.inf
-        for k, u0 in enumerate(starts, 1):
-            u, res = self.fn(x, target, dt, np.clip(u0, self.lo, self.hi))
-            u, res = np.asarray(u).ravel(), float(res)
-            if res < tol:
-                self.previous = u
-                return u, True, k * self.ITERATIONS
-            if res < best_res:
-                best, best_res = u, res
+        # all starts in one call of the mapped solver (padded to a fixed count)
+        starts = starts[:self.STARTS] + [starts[-1]] * (self.STARTS - len(starts[:self.STARTS]))
+        U0 = np.clip(np.array(starts), self.lo, self.hi).T
+        U, R = self.fn_many(x, target, dt, U0)
+        U, R = np.asarray(U), np.asarray(R).ravel()
+        solved = np.nonzero(R < tol)[0]
+        if solved.size:
+            u = U[:, solved[0]].copy()
+            self.previous = u
+            return u, True, self.STARTS * self.ITERATIONS
         # No root: Listing B.2 sails along the commanded velocity; the sound mode
         # takes the achievable delta-v closest to the command (the thesis's text).
-        chosen = fallback if self.mode == "thesis" else best
+        chosen = fallback if self.mode == "thesis" else U[:, int(np.argmin(R))].copy()
         self.previous = chosen
-        return chosen, False, len(starts) * self.ITERATIONS
+        return chosen, False, self.STARTS * self.ITERATIONS
 
 
 def _wrap_into(angle, lo, hi):
