@@ -17,7 +17,10 @@ MAX_MAGNITUDE = 1e12
 def _number(value, key, *, positive=False, nonnegative=False, allow_inf=False, lo=None, hi=None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"expected a number, got {type(value).__name__} {value!r}", key)
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(f"number too large: {str(value)[:20]}...", key) from None
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
         raise ScenarioError(f"expected a finite number, got {value!r}", key)
     if math.isfinite(value) and abs(value) > MAX_MAGNITUDE:

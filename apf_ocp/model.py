@@ -7,7 +7,6 @@ each can be code-generated to C.
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 
 import casadi as ca
@@ -122,9 +121,6 @@ def _build(scenario: Scenario, scale: float) -> Model:
                  step, planner_step)
 
 
-_CACHE: "weakref.WeakKeyDictionary[Scenario, dict]" = weakref.WeakKeyDictionary()
-
-
 def step_function(dynamics: ca.Function, substeps: int, name: str = "step") -> ca.Function:
     """(x, u, dt) -> x_next by RK4 with ``substeps`` substeps on ``dynamics``."""
     nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
@@ -142,7 +138,8 @@ def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> M
         from .errors import ScenarioError
         raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}", source="<python>")
     scale = scenario.apf.knowledge_scale if knowledge_scale is None else float(knowledge_scale)
-    per_scenario = _CACHE.setdefault(scenario, {})
+    # The cache lives on the scenario, so it goes with it (a Model refers back to its scenario).
+    per_scenario = scenario.__dict__.setdefault("_compiled_models", {})
     if scale not in per_scenario:
         per_scenario[scale] = _build(scenario, scale)
     return per_scenario[scale]

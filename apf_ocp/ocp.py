@@ -273,7 +273,7 @@ def coarse_problem(problem: OCPProblem) -> OCPProblem:
     if getattr(problem, "_coarse", None) is None:
         s = asdict(problem.settings)
         nodes = max(6, min(COARSE_NODES, s["nodes"] // 3))
-        s["substeps"] = max(1, math.ceil(s["substeps"] * s["nodes"] / nodes))
+        s["substeps"] = min(100, max(1, math.ceil(s["substeps"] * s["nodes"] / nodes)))
         s["nodes"] = nodes
         problem._coarse = build_ocp(problem.scenario, relaxed=problem.relaxation is not None, **s)
     return problem._coarse
@@ -407,6 +407,9 @@ def run_ocp(scenario, progress=None, starts=None, **options) -> "Result":
     """``solve(scenario, "ocp")``: build once, multi-start, and report the best optimum."""
     if options:
         raise ScenarioError(f"unknown option(s) for method ocp: {', '.join(sorted(options))}", source="<python>")
+    if starts is not None:
+        from .scenario import _integer
+        starts = _integer(starts, "starts", lo=1, hi=64)
     problem = build_ocp(scenario)
     best, sols = solve_problem(problem, starts=starts)
     return ocp_result(problem, best, sols)

@@ -122,7 +122,9 @@ def ellipse_repulsion(p, goal, center, radius, mu, Q, about_origin=False):
     c = ca.vertcat(center[0], center[1])
     d = ca.sumsqr(p - c) / radius ** 2
     r = p if about_origin else p - goal
-    return mu * 0.5 * ca.mtimes([r.T, _as_matrix(Q), r]) / (d - 1)
+    # d -> 1 at the ellipse; inside (d < 1) the Listing's form changes sign into an
+    # infinitely deep well, so the divisor is kept at 1e-3 or more: a steep wall, finite
+    return mu * 0.5 * ca.mtimes([r.T, _as_matrix(Q), r]) / ca.fmax(d - 1, 1e-3)
 
 
 @dataclass(frozen=True)

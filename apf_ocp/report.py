@@ -528,9 +528,7 @@ def section_table_4_3(ctx: Context) -> str:
              "set (mapped back to sail angle and drag) with the braking speed from the push circle and drag, so the "
              "boat arrives at rest where the thesis's never did. Where the run ends at the first touch of the far "
              "bank, a boat pushed to the bank early ends there; letting it run on to B (second column) shows "
-             "whether it can still get there. At U_max = 10 the NLP fails on most updates and the Listing B.2 APF "
-             "that takes over accelerates without bound (the undamped sailboat; the plant has no banks), which is "
-             "the huge distance in that row: this case is not solved. We report every case as measured.")
+             "whether it can still get there. We report every case as measured.")
     return (f"## Table 4.3: Comparison of hybrid algorithm performance with baseline APF data for sailboat case "
             f"study\n\n{table}\n\n{table2}\n\n{notes}\n\n![Fig. 4.6 analogue](figures/{os.path.basename(fig)})\n")
 

@@ -78,10 +78,12 @@ class Result:
         write_text_atomic(path, self.to_json() + "\n")
 
     def summary(self) -> str:
-        return (f"{self.method} on {self.scenario}: {self.status}; t_f = {self.t_f:.3f} s, "
-                f"x-distance from goal = {self.x_distance_from_goal:.3f} m, position error = "
-                f"{self.position_error:.3f} m, final speed = {self.final_speed:.3f} m/s, "
-                f"total distance = {self.total_distance:.2f} m; compute {self.compute.total_s:.3f} s "
+        def f(value, digits=3):
+            return "n/a" if value is None else f"{value:.{digits}f}"
+        return (f"{self.method} on {self.scenario}: {self.status}; t_f = {f(self.t_f)} s, "
+                f"x-distance from goal = {f(self.x_distance_from_goal)} m, position error = "
+                f"{f(self.position_error)} m, final speed = {f(self.final_speed)} m/s, "
+                f"total distance = {f(self.total_distance, 2)} m; compute {self.compute.total_s:.3f} s "
                 f"(build {self.compute.build_s:.3f} s, solve {self.compute.solve_s:.3f} s)")
 
 

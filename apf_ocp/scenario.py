@@ -345,6 +345,10 @@ class Scenario:
                 _number(self.wind.direction_deg, "wind.direction_deg")
             if isinstance(self.vehicle, (Sailboat, KinematicSailboat)) and self.wind is None:
                 raise ScenarioError("a sailboat needs a [wind] section", "wind")
+            if isinstance(self.obstacles, P.Potential):
+                set_(self, "obstacles", (self.obstacles,))
+            if not isinstance(self.obstacles, (tuple, list)):
+                raise ScenarioError("must be a tuple of repulsive potentials", "obstacles")
             set_(self, "obstacles", tuple(self.obstacles))
             for i, obstacle in enumerate(self.obstacles):
                 if not isinstance(obstacle, tuple(P.REPULSIVE_TYPES.values())):

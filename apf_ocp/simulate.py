@@ -18,6 +18,10 @@ from .results import Compute, Result
 from .scenario import Mission
 
 
+#: the most steps one closed-loop run may take (t_max / dt)
+MAX_STEPS = 10_000_000
+
+
 @dataclass
 class Rollout:
     """A propagated trajectory: states at t (n+1 rows), controls held over each
@@ -59,6 +63,10 @@ def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = No
     goal = np.asarray(scenario.goal, float)
     start_y, goal_y = scenario.start[1], scenario.goal[1]
     n_max = int(math.ceil(t_max / dt - 1e-9))
+    if n_max > MAX_STEPS:
+        from .errors import ScenarioError
+        raise ScenarioError(f"t_max / dt = {n_max:.3g} steps is more than the {MAX_STEPS:.0e} a run may take",
+                            "mission.t_max", scenario.source)
     ts, xs, us, cmd, step_times = [0.0], [np.asarray(x0, float)], [], [], []
     ended = "t_max"
     x = xs[0]
@@ -69,10 +77,11 @@ def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = No
         step_times.append(time.perf_counter() - tic)
         cmd.append(getattr(law, "commanded_position", None))
         x_next = np.asarray(model.step(x, u, dt)).ravel()
-        us.append(u)
         if not np.all(np.isfinite(x_next)):
             ended = "non_finite"
+            cmd.pop()
             break
+        us.append(u)
         ts.append(t + dt)
         xs.append(x_next)
         x = x_next

@@ -198,7 +198,8 @@ def _solver_options(solver, user, max_iter, tol):
     if solver == "ipopt":
         opts["ipopt"].update({"max_iter": max_iter, "tol": tol, "constr_viol_tol": tol})
     elif solver == "fatrop":
-        opts["fatrop"].update({"max_iter": max_iter, "tol": tol})
+        # fatrop stalls short of 1e-8 on these problems at a feasible optimum: ask 1e-6 at most
+        opts["fatrop"].update({"max_iter": max_iter, "tol": max(tol, 1e-6)})
     else:
         # SQP needs a good start (the relaxed seed gives one): cap its iterations
         opts.update({"max_iter": min(max_iter, 100), "tol_pr": tol, "tol_du": tol})

@@ -164,7 +164,7 @@ class SailInversion:
 
     TOL = 1e-8
     ITERATIONS = 12
-    STARTS = 6  # circle inverses (up to 4 drags), the fallback, the previous solution, mid-range
+    STARTS = 7  # circle inverses (up to 4 drags), the fallback, the previous solution, mid-range
 
     def __init__(self, model: Model):
         sc = model.scenario

@@ -34,8 +34,11 @@ def control_model(scenario) -> Model:
     quadratic attractive term of matrix ``continuous.Q``, and the law's knowledge
     of the current."""
     cont = scenario.continuous
-    shaped = scenario.replace(apf=replace(scenario.apf, attractive="quadratic", Q=cont.Q))
-    return compile_model(shaped, knowledge_scale=cont.knowledge_scale)
+    cache = scenario.__dict__.setdefault("_control_models", {})  # one shaped scenario per (Q, knowledge)
+    key = (cont.Q, cont.knowledge_scale)
+    if key not in cache:
+        cache[key] = scenario.replace(apf=replace(scenario.apf, attractive="quadratic", Q=cont.Q))
+    return compile_model(cache[key], knowledge_scale=cont.knowledge_scale)
 
 
 def continuous_control_function(model: Model, kd: float, accel_max: float = math.inf) -> ca.Function:

@@ -87,6 +87,9 @@ class SoundRH:
         if not isinstance(vehicle, (Motorboat, Sailboat)):
             raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
         self.relaxation = vehicle.relaxation(scenario.wind)
+        if isinstance(vehicle, Sailboat) and self.relaxation is None:
+            raise ScenarioError("the hybrid plans the sailboat over its whole push circle: it needs wind and "
+                                "vehicle.sail_half_range_deg = 90", "vehicle.sail_half_range_deg", scenario.source)
         nx = len(vehicle.states)
         x, planner = ca.SX.sym("x", nx), self.planner
         if self.relaxation is not None:  # plan over the convexified sail set, map back
@@ -102,7 +105,6 @@ class SoundRH:
             path = vehicle.path_constraints
         self.nu = nu
         step = step_function(dyn, 2, "rh_step")
-        goal_sym = ca.SX.sym("g", 2)
 
         def ctg(xN, p):
             r = xN[:2]
@@ -111,15 +113,14 @@ class SoundRH:
             v_des = desired_velocity(scenario, planner, r, v, g, self.relaxation)
             return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
 
-        del goal_sym
-        lbx, ubx = [-math.inf] * nx, [math.inf] * nx
-        if scenario.width is not None:
-            lbx[1], ubx[1] = 0.0, scenario.width
+        # No bank bounds: the plant has no banks either, and a measured state beyond
+        # one would make every later plan infeasible.
         opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
+
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
 
-        self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
+        self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path,
                                     terminal="free", terminal_cost=ctg, fixed_time=hyb.horizon,
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
@@ -158,9 +159,9 @@ class HybridGuidance:
     def plan(self, x):
         """Solve the RH NLP from state x; returns (controls, step lengths) to apply, or None."""
         rh = self.rh
+        tic = time.perf_counter()  # the whole update: intermediate goal, guess and solve
         p = rh.parameters(x)
         w0 = rh.initial_guess(x, self._previous)
-        tic = time.perf_counter()
         try:
             prev = self._previous
             if prev is not None and getattr(rh, "warm_duals", False):
@@ -189,7 +190,7 @@ class HybridGuidance:
         sc, hyb, mission = self.scenario, self.scenario.hybrid, self.scenario.mission
         x = initial_state(sc)
         goal = np.asarray(sc.goal, float)
-        ts, xs, us, dts = [0.0], [x], [], []
+        ts, xs, us = [0.0], [x], []
         ended, t = "t_max", 0.0
         tic = time.perf_counter()
         while t < mission.t_max - 1e-9:
@@ -207,16 +208,18 @@ class HybridGuidance:
                 seg = (np.array(seg_u), np.array(seg_dt))
             done = False
             for u, dt in zip(*seg):
+                if t >= mission.t_max - 1e-9:
+                    done = True
+                    break
                 x_next = np.asarray(self.plant.step(x, u, dt)).ravel()
+                if not np.all(np.isfinite(x_next)):
+                    ended, done = "non_finite", True
+                    break
                 us.append(np.asarray(u, float))
-                dts.append(dt)
                 t += dt
                 ts.append(t)
                 xs.append(x_next)
                 x = x_next
-                if not np.all(np.isfinite(x)):
-                    ended, done = "non_finite", True
-                    break
                 if mission.finish == "line" and _crossed(mission, sc.start[1], sc.goal[1], x[1]):
                     _end_on_line(self.plant, ts, xs, u, sc.goal[1])
                     ended, done = "finish_line", True
@@ -242,10 +245,12 @@ class ThesisRH:
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.scenario = scenario
-        self.planner = compile_model(scenario, knowledge_scale=hyb.knowledge_scale)
         self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
         stream = parabolic_part(scenario.current)
-        h, vrm = (stream.width, hyb.knowledge_scale * stream.u_max) if stream else (1.0, 0.0)
+        if stream is None:
+            raise ScenarioError('the "thesis" formulation (Listing B.8) needs a parabolic stream',
+                                "hybrid.formulation", scenario.source)
+        h, vrm = stream.width, hyb.knowledge_scale * stream.u_max
         x, dv, dT = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT")
         x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM
         step = ca.Function("listing_b8_step", [x, dv, dT], [x_next])
@@ -268,7 +273,7 @@ class ThesisRH:
             n = np.linalg.norm(dv)
             if n > hyb.thesis_dv_max:
                 dv = dv * hyb.thesis_dv_max / n
-            xs.append(np.asarray(self.apf_planner.step(xk, dv / apf.dt, apf.dt)).ravel())
+            xs.append(np.asarray(self.apf_planner.planner_step(xk, dv / apf.dt, apf.dt)).ravel())
         return np.array(xs)
 
     def parameters(self, x):
@@ -302,7 +307,9 @@ def _sound_initial_guess(self, x, previous):
         states[0] = x
         return self.nlp.pack(states, controls, hyb.horizon)
     # the first time: the APF rollout in the planner's model
-    law = APFGuidance(self.planner)
+    if getattr(self, "_guess_law", None) is None:
+        self._guess_law = APFGuidance(self.planner)
+    law = self._guess_law
     xs, us = [np.asarray(x, float)], []
     for k in range(hyb.nodes):
         u = law(k * hyb.dt, xs[-1])
@@ -360,7 +367,7 @@ def run_hybrid(scenario, progress=None, **options):
         raise ScenarioError(f"unknown option(s) for method hybrid: {', '.join(sorted(options))}", source="<python>")
     law = HybridGuidance(scenario)
     t, states, controls, ended, solve_s = law.run(progress)
-    control_t = list(t[:-1]) + [float(t[-1])]
+    control_t = list(t)
     counters = dict(law.counters)
     counters["fallback_steps"] = counters.pop("fallbacks")
     return build_result("hybrid", law.plant, t, states, controls, control_t, build_s=law.build_s,
