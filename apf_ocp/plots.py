@@ -25,8 +25,9 @@ def _domain(scenario, results, margin=0.08):
             mid = 0.5 * (max(xs) + min(xs))
             xs += [mid - scenario.width / 2, mid + scenario.width / 2]
     dx, dy = max(xs) - min(xs), max(ys) - min(ys)
-    return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - margin * dy * (scenario.width is None),
-                                                           max(ys) + margin * dy * (scenario.width is None))
+    # with banks, a thin margin keeps a path that runs along a bank visible
+    my = margin * dy * (1.0 if scenario.width is None else 0.03)
+    return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - my, max(ys) + my)
 
 
 def plot_trajectories(scenario, results, path, title=None, markers=None, labels=None):

@@ -517,7 +517,9 @@ def section_table_4_3(ctx: Context) -> str:
     table2 = _table(["U_max", "OCP min time [s]", "hybrid, run ends at the far bank", "hybrid, run ends at B",
                      "fallbacks (bank run)", "per step (median)"], rows2)
     fig = ctx.figure("fig_4_6_sailboat.png")
-    plot_panels(load_scenario(path), [(f"U_max = {u}", [("hybrid", hyb[u]), ("APF (Listing B.2)", runs[u][1]),
+    plot_panels(load_scenario(path), [(f"U_max = {u}", [("hybrid, ends at the bank", hyb[u]),
+                                                       ("hybrid, runs on to B", hyb_goal[u]),
+                                                       ("APF (Listing B.2)", runs[u][1]),
                                                        ("OCP", ocp[u])]) for u in runs], fig,
                 title="Fig. 4.6 analogue: sailboat hybrid, APF and OCP")
     notes = ("APF rows: Listing B.2 (K = 1, Q = I/500, dt = 0.1 s) with the sandbars scaled as that Listing scales "
