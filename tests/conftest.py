@@ -93,3 +93,13 @@ def motorboat_data():
 @pytest.fixture(scope="session")
 def sailboat_data():
     return load_toml(SAILBOAT_TOML)
+
+
+def model_controls(scenario, result) -> np.ndarray:
+    """A Result's controls (report units) as rows in model units (sail angle in rad)."""
+    names = [n for n in result.controls if n != "t"]
+    rows = np.array([result.controls[n] for n in names], float).T
+    if "sail_angle_deg" in names:
+        rows[:, names.index("sail_angle_deg")] = np.radians(rows[:, names.index("sail_angle_deg")])
+    assert [n.replace("_deg", "") for n in names] == list(scenario.vehicle.controls)
+    return rows

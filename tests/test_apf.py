@@ -13,7 +13,7 @@ import apf_ocp
 from apf_ocp.guidance.apf import APFGuidance, SailInversion
 from apf_ocp.vehicles import HeadingBoat
 
-from conftest import MOTORBOAT_TOML, NO_SHRINK, SAILBOAT_TOML, integrate_tight
+from conftest import MOTORBOAT_TOML, NO_SHRINK, SAILBOAT_TOML, integrate_tight, model_controls
 
 A = np.array([80.0, 0.0])
 B = np.array([120.0, 200.0])
@@ -40,13 +40,7 @@ def run(name):
 
 
 def _model_controls(scenario, result):
-    """Result controls (report units) -> rows in model units."""
-    names = [n for n in result.controls if n != "t"]
-    rows = np.array([result.controls[n] for n in names], float).T
-    if "sail_angle_deg" in names:
-        rows[:, names.index("sail_angle_deg")] = np.radians(rows[:, names.index("sail_angle_deg")])
-    assert [n.replace("_deg", "") for n in names] == list(scenario.vehicle.controls)
-    return rows
+    return model_controls(scenario, result)
 
 
 # ------------------------------------------------------------------ no current, no saturation

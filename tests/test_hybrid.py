@@ -33,7 +33,7 @@ from apf_ocp.guidance.hybrid import SoundRH
 from apf_ocp.simulate import initial_state
 from apf_ocp.studies import sailboat_overrides
 
-from conftest import MOTORBOAT_TOML, ROOT, SAILBOAT_TOML, integrate_tight
+from conftest import MOTORBOAT_TOML, ROOT, SAILBOAT_TOML, integrate_tight, model_controls
 
 A = np.array([80.0, 0.0])
 B = np.array([120.0, 200.0])
@@ -114,12 +114,7 @@ def test_hybrid_captures_within_the_thrust_bound_and_the_physical_minimum_time(u
 # ------------------------------------------------------------------ 2. independent re-simulation
 
 def _model_rows(scenario, result):
-    names = [n for n in result.controls if n != "t"]
-    rows = np.array([result.controls[n] for n in names], float).T
-    if "sail_angle_deg" in names:
-        rows[:, names.index("sail_angle_deg")] = np.radians(rows[:, names.index("sail_angle_deg")])
-    assert [n.replace("_deg", "") for n in names] == list(scenario.vehicle.controls)
-    return rows
+    return model_controls(scenario, result)
 
 
 @pytest.mark.parametrize("case", ["motor_u5", "motor_u10", "sail_u0"])
