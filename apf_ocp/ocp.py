@@ -22,6 +22,7 @@ from .errors import ScenarioError
 from .fields import ParabolicStream, SumField
 from .model import Model, compile_model, step_function
 from .vehicles import Motorboat
+from .results import Result
 from .simulate import build_result, initial_state
 from .transcription import MultipleShooting, Solution
 
@@ -204,7 +205,7 @@ def _default_controls(problem):
     out = []
     for lo, hi in zip(lbu, ubu):
         if math.isfinite(lo) and math.isfinite(hi):
-            out.append(0.5 * (lo + hi) if lo < 0 < hi or lo >= 0 else 0.5 * (lo + hi))
+            out.append(0.5 * (lo + hi))
         else:
             out.append(0.0)
     if hasattr(sc.vehicle, "speed"):  # heading boat: head for the goal

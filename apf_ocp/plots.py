@@ -82,7 +82,6 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    model = compile_model(scenario)
     n = len(panels)
     cols = min(n, 2)
     rows = (n + cols - 1) // cols

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .checks import _number
+from .checks import _matrix2, _number
 
 
 def _as_matrix(Q) -> ca.DM:
@@ -105,8 +105,11 @@ class EllipseRepulsive(Potential):
     about_origin: bool = False
 
     def __post_init__(self):
+        _number(self.xc, "obstacles.xc")
+        _number(self.yc, "obstacles.yc")
         _number(self.radius, "obstacles.radius", positive=True)
         _number(self.mu, "obstacles.mu", nonnegative=True)
+        _matrix2(self.Q, "obstacles.Q")
 
     def value(self, p, goal):
         return ellipse_repulsion(p, goal, (self.xc, self.yc), self.radius, self.mu, self.Q, self.about_origin)
@@ -137,6 +140,10 @@ class ExponentialRepulsive(Potential):
     sigma: float = 100.0
 
     def __post_init__(self):
+        _number(self.xc, "obstacles.xc")
+        _number(self.yc, "obstacles.yc")
+        _number(self.lam, "obstacles.lambda", nonnegative=True)
+        _matrix2(self.N, "obstacles.N")
         _number(self.sigma, "obstacles.sigma", positive=True)
 
     def value(self, p, goal):
@@ -157,6 +164,9 @@ class InverseDistanceRepulsive(Potential):
     eps: float = 0.0
 
     def __post_init__(self):
+        _number(self.xc, "obstacles.xc")
+        _number(self.yc, "obstacles.yc")
+        _number(self.lam, "obstacles.lambda", nonnegative=True)
         _number(self.eps, "obstacles.eps", nonnegative=True)
 
     def value(self, p, goal):

@@ -263,7 +263,7 @@ def section_table_3_5(ctx: Context) -> str:
     sc = runs["full"]["scenario"]
     thesis = ctx.tables["table_3_5_pseudo_obstacles"]
     apf0 = solve(sc, "apf")
-    rows, figs, fits = [], [], {}
+    rows, fits = [], {}
     for n in (3, 5):
         for free_y in (False, True):
             ctx.log(f"Table 3.5: pseudo-obstacle fit, n = {n}, {'free' if free_y else 'fixed'} y")

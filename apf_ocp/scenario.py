@@ -11,8 +11,8 @@ from __future__ import annotations
 import difflib
 import math
 import os
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from dataclasses import dataclass, replace
+from typing import Any
 
 try:  # Python 3.11+
     import tomllib

@@ -10,7 +10,6 @@ are Listing B.6's closed-form step (parabolic stream only, no sandbars).
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import Model
-from ..vehicles import KinematicSailboat, Motorboat, Sailboat
+from ..vehicles import Motorboat, Sailboat
 
 
 def apf_delta_v(model: Model, x, grad):

@@ -127,6 +127,61 @@ class SoundRH:
         self.step_fn = step
         self.build_s = time.perf_counter() - tic
 
+    warm_duals = True  # warm-start with the previous plan's multipliers, shifted
+
+    def parameters(self, x):
+        return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2)])
+
+    def initial_guess(self, x, previous):
+        hyb = self.scenario.hybrid
+        n = hyb.applied
+        if previous is not None:  # shift the previous plan by one step, repeat its last control
+            states = np.vstack([previous.states[n:], np.repeat(previous.states[-1:], n, axis=0)])
+            controls = np.vstack([previous.controls[n:], np.repeat(previous.controls[-1:], n, axis=0)])
+            states[0] = x
+            return self.nlp.pack(states, controls, hyb.horizon)
+        # the first time: the APF rollout in the planner's model
+        if getattr(self, "_guess_law", None) is None:
+            self._guess_law = APFGuidance(self.planner)
+        law = self._guess_law
+        xs, us = [np.asarray(x, float)], []
+        for k in range(hyb.nodes):
+            u = law(k * hyb.dt, xs[-1])
+            us.append(u)
+            xs.append(np.asarray(self.planner.planner_step(xs[-1], u, hyb.dt)).ravel())
+        us = np.array(us)
+        if self.relaxation is not None:  # the APF's sail angles as pushes
+            W, beta = self.scenario.wind.speed, self.scenario.wind.direction
+            push = W * np.cos(us[:, 0] - beta)[:, None] * np.c_[np.cos(us[:, 0]), np.sin(us[:, 0])]
+            us = np.c_[push, us[:, 1]]
+        else:
+            lo, hi = self.nlp.lbw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop], \
+                self.nlp.ubw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop]
+            us = np.clip(us, lo, hi)
+        return self.nlp.pack(np.array(xs), us, hyb.horizon)
+
+    def applied_segment(self, sol):
+        n = self.scenario.hybrid.applied
+        return self.to_controls(sol.controls[:n]), np.full(n, self.scenario.hybrid.dt)
+
+    def shift_duals(self, lam):
+        """Multipliers of the previous plan, shifted by one step like its primal values."""
+        nlp, n = self.nlp, self.scenario.hybrid.applied
+        stage = len(nlp._u_index[0]) + nlp.nz
+        lam = np.asarray(lam).copy()
+        body = lam[:len(lam) - nlp.nz]
+        shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
+        return np.concatenate([shifted, lam[len(lam) - nlp.nz:]])
+
+    def shift_duals_g(self, lam):
+        nlp, n = self.nlp, self.scenario.hybrid.applied
+        lam = np.asarray(lam).copy()
+        nx = nlp.nx
+        stage = (len(lam) - nx) // nlp.N
+        body = lam[nx:]
+        shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
+        return np.concatenate([lam[:nx], shifted])
+
     def to_controls(self, rows):
         return self.relaxation.to_controls(rows) if self.relaxation is not None else np.asarray(rows)
 
@@ -294,70 +349,6 @@ class ThesisRH:
         return dv / dT, np.full(len(dv), dT)  # thrust = delta-v / step length, as Listing B.8 applies it
 
 
-def _sound_parameters(self, x):
-    return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2)])
-
-
-def _sound_initial_guess(self, x, previous):
-    hyb = self.scenario.hybrid
-    n = hyb.applied
-    if previous is not None:  # shift the previous plan by one step, repeat its last control
-        states = np.vstack([previous.states[n:], np.repeat(previous.states[-1:], n, axis=0)])
-        controls = np.vstack([previous.controls[n:], np.repeat(previous.controls[-1:], n, axis=0)])
-        states[0] = x
-        return self.nlp.pack(states, controls, hyb.horizon)
-    # the first time: the APF rollout in the planner's model
-    if getattr(self, "_guess_law", None) is None:
-        self._guess_law = APFGuidance(self.planner)
-    law = self._guess_law
-    xs, us = [np.asarray(x, float)], []
-    for k in range(hyb.nodes):
-        u = law(k * hyb.dt, xs[-1])
-        us.append(u)
-        xs.append(np.asarray(self.planner.planner_step(xs[-1], u, hyb.dt)).ravel())
-    us = np.array(us)
-    if self.relaxation is not None:  # the APF's sail angles as pushes
-        W, beta = self.scenario.wind.speed, self.scenario.wind.direction
-        push = W * np.cos(us[:, 0] - beta)[:, None] * np.c_[np.cos(us[:, 0]), np.sin(us[:, 0])]
-        us = np.c_[push, us[:, 1]]
-    else:
-        lo, hi = self.nlp.lbw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop], \
-            self.nlp.ubw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop]
-        us = np.clip(us, lo, hi)
-    return self.nlp.pack(np.array(xs), us, hyb.horizon)
-
-
-def _sound_applied_segment(self, sol):
-    n = self.scenario.hybrid.applied
-    return self.to_controls(sol.controls[:n]), np.full(n, self.scenario.hybrid.dt)
-
-
-def _shift_w(self, lam):
-    """Multipliers of the previous plan, shifted by one step like its primal values."""
-    nlp, n = self.nlp, self.scenario.hybrid.applied
-    stage = len(nlp._u_index[0]) + nlp.nz
-    lam = np.asarray(lam).copy()
-    body = lam[:len(lam) - nlp.nz]
-    shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
-    return np.concatenate([shifted, lam[len(lam) - nlp.nz:]])
-
-
-def _shift_g(self, lam):
-    nlp, n = self.nlp, self.scenario.hybrid.applied
-    lam = np.asarray(lam).copy()
-    nx = nlp.nx
-    stage = (len(lam) - nx) // nlp.N
-    body = lam[nx:]
-    shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
-    return np.concatenate([lam[:nx], shifted])
-
-
-SoundRH.warm_duals = True
-SoundRH.shift_duals = _shift_w
-SoundRH.shift_duals_g = _shift_g
-SoundRH.parameters = _sound_parameters
-SoundRH.initial_guess = _sound_initial_guess
-SoundRH.applied_segment = _sound_applied_segment
 
 
 def run_hybrid(scenario, progress=None, **options):
