@@ -10,7 +10,9 @@ from .fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, Sum
                      UserField, Wind)
 from .model import Model, compile_model
 from .results import Compute, Result
-from .scenario import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, Scenario, load_scenario, scenario_from_dict
+from .scenario import Scenario
+from .scenario_file import load_scenario, scenario_from_dict
+from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
 from . import vehicles, potentials, fields
 
 __version__ = "0.1.0"

@@ -9,32 +9,17 @@ import difflib
 import os
 
 from .errors import ScenarioError
+from .guidance.apf import run_apf
+from .guidance.continuous import run_continuous
+from .guidance.hybrid import run_hybrid
+from .ocp import run_ocp
 from .results import Result
-from .scenario import Scenario, load_scenario
-
-
-def _apf(scenario, **options):
-    from .guidance.apf import run_apf
-    return run_apf(scenario, **options)
-
-
-def _ocp(scenario, **options):
-    from .ocp import run_ocp
-    return run_ocp(scenario, **options)
-
-
-def _continuous(scenario, **options):
-    from .guidance.continuous import run_continuous
-    return run_continuous(scenario, **options)
-
-
-def _hybrid(scenario, **options):
-    from .guidance.hybrid import run_hybrid
-    return run_hybrid(scenario, **options)
+from .scenario import Scenario
+from .scenario_file import load_scenario
 
 
 #: method name -> callable(scenario, **options) -> Result
-METHODS = {"apf": _apf, "ocp": _ocp, "continuous": _continuous, "hybrid": _hybrid}
+METHODS = {"apf": run_apf, "ocp": run_ocp, "continuous": run_continuous, "hybrid": run_hybrid}
 
 
 def check_method(method: str) -> str:

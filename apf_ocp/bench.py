@@ -8,20 +8,11 @@ repeats and says how many.
 from __future__ import annotations
 
 import statistics
-import time
 
 import numpy as np
 
-
-def timed(fn, repeats: int):
-    """Call ``fn()`` ``repeats`` times; returns (last value, stats dict of seconds)."""
-    times, value = [], None
-    for _ in range(repeats):
-        tic = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - tic)
-    return value, {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-                   "repeats": repeats}
+from .resources import problem_path
+from .timing import timed
 
 
 def bench_ocp(scenario, repeats: int = 5) -> dict:
@@ -91,8 +82,7 @@ def scaling(scenario, nodes=(25, 50, 100, 200, 400), repeats: int = 3) -> dict:
 def run_suite(quick: bool = False, log=print) -> dict:
     """Our own timings on the thesis cases (no peers): the OCP (full model and the
     thesis discretization) and the APF."""
-    from .report import problem_path
-    from .scenario import load_scenario
+    from .scenario_file import load_scenario
     repeats = 3 if quick else 7
     sail = problem_path("thesis/sailboat_table_3_1.toml")
     out = {"repeats": repeats}

@@ -12,9 +12,11 @@ from .errors import ScenarioError
 #: no length, speed or gain in a scenario needs more; larger values overflow the model
 MAX_MAGNITUDE = 1e12
 
+#: what a planner may know of the current, besides a scale factor
+KNOWLEDGES = ("full", "none")
 
 
-def _number(value, key, *, positive=False, nonnegative=False, allow_inf=False, lo=None, hi=None) -> float:
+def number(value, key, *, positive=False, nonnegative=False, allow_inf=False, lo=None, hi=None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"expected a number, got {type(value).__name__} {value!r}", key)
     try:
@@ -36,20 +38,20 @@ def _number(value, key, *, positive=False, nonnegative=False, allow_inf=False, l
     return value
 
 
-def _vector2(value, key) -> tuple[float, float]:
+def vector2(value, key) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise ScenarioError(f"expected a pair [x, y], got {value!r}", key)
-    return (_number(value[0], f"{key}[0]"), _number(value[1], f"{key}[1]"))
+    return (number(value[0], f"{key}[0]"), number(value[1], f"{key}[1]"))
 
 
-def _matrix2(value, key, *, psd=True) -> tuple:
+def matrix2(value, key, *, psd=True) -> tuple:
     """A 2x2 matrix, or a number meaning that times the identity."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        v = _number(value, key, nonnegative=psd)
+        v = number(value, key, nonnegative=psd)
         return ((v, 0.0), (0.0, v))
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise ScenarioError(f"expected a 2x2 matrix [[a, b], [c, d]] or a number, got {value!r}", key)
-    rows = tuple(_vector2(row, f"{key}[{i}]") for i, row in enumerate(value))
+    rows = tuple(vector2(row, f"{key}[{i}]") for i, row in enumerate(value))
     if psd:
         (a, b), (c, d) = rows
         if abs(b - c) > 1e-12 * max(1.0, abs(b), abs(c)):
@@ -59,13 +61,13 @@ def _matrix2(value, key, *, psd=True) -> tuple:
     return rows
 
 
-def _boolean(value, key) -> bool:
+def boolean(value, key) -> bool:
     if not isinstance(value, bool):
         raise ScenarioError(f"expected true or false, got {value!r}", key)
     return value
 
 
-def _choice(value, key, choices) -> str:
+def choice(value, key, choices) -> str:
     if not isinstance(value, str):
         raise ScenarioError(f"expected one of {', '.join(choices)}, got {value!r}", key)
     if value not in choices:
@@ -75,14 +77,35 @@ def _choice(value, key, choices) -> str:
     return value
 
 
-def _string(value, key) -> str:
+def string(value, key) -> str:
     if not isinstance(value, str):
         raise ScenarioError(f"expected a string, got {type(value).__name__} {value!r}", key)
     return value
 
 
-def _knowledge(value, key) -> float:
+def knowledge(value, key) -> float:
     """Planner knowledge of the current: "full" (1), "none" (0), or a scale factor."""
     if isinstance(value, str):
-        return {"full": 1.0, "none": 0.0}[_choice(value, key, ("full", "none"))]
-    return _number(value, key, nonnegative=True, hi=10.0)
+        return {"full": 1.0, "none": 0.0}[choice(value, key, KNOWLEDGES)]
+    return number(value, key, nonnegative=True, hi=10.0)
+
+
+def knows(value, key) -> float:
+    """true/"full" -> 1, false/"none" -> 0, or a scale factor."""
+    if isinstance(value, bool):
+        return 1.0 if value else 0.0
+    return knowledge(value, key)
+
+
+def integer(value, key, lo=None, hi=None) -> int:
+    """A whole number (a whole float such as 30.0 becomes 30), within [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ScenarioError(f"expected a whole number, got {value!r}", key)
+    if lo is not None and value < lo:
+        raise ScenarioError(f"must be at least {lo}, got {value}", key)
+    if hi is not None and value > hi:
+        raise ScenarioError(f"must be at most {hi}, got {value}", key)
+    return value

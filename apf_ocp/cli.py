@@ -61,7 +61,7 @@ def _progress(quiet):
 
 def cmd_solve(args) -> int:
     from .api import check_method, solve
-    from .scenario import load_scenario
+    from .scenario_file import load_scenario
 
     check_method(args.method)
     if args.json:

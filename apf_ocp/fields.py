@@ -13,7 +13,7 @@ from typing import Callable
 
 import casadi as ca
 
-from .checks import _number
+from .checks import number
 from .errors import ScenarioError
 from .expressions import parse_expression
 
@@ -39,8 +39,8 @@ class ParabolicStream(Field):
     u_max: float
 
     def __post_init__(self):
-        _number(self.width, "stream.width", positive=True)
-        _number(self.u_max, "stream.u_max", nonnegative=True)
+        number(self.width, "stream.width", positive=True)
+        number(self.u_max, "stream.u_max", nonnegative=True)
 
     def velocity(self, x, y):
         return 4.0 * self.u_max * y * (self.width - y) / self.width ** 2, 0.0 * y
@@ -60,9 +60,9 @@ class Sandbar(Field):
 
     def __post_init__(self):
         for name in ("xc", "yc", "u_max"):
-            _number(getattr(self, name), f"stream.sandbars.{name}")
-        _number(self.sigma_x, "stream.sandbars.sigma_x", positive=True)
-        _number(self.sigma_y, "stream.sandbars.sigma_y", positive=True)
+            number(getattr(self, name), f"stream.sandbars.{name}")
+        number(self.sigma_x, "stream.sandbars.sigma_x", positive=True)
+        number(self.sigma_y, "stream.sandbars.sigma_y", positive=True)
 
     def velocity(self, x, y):
         arg = (x - self.xc) ** 2 / (2 * self.sigma_x ** 2) + (y - self.yc) ** 2 / (2 * self.sigma_y ** 2)
@@ -76,8 +76,8 @@ class Uniform(Field):
     v: float = 0.0
 
     def __post_init__(self):
-        _number(self.u, "stream.u")
-        _number(self.v, "stream.v")
+        number(self.u, "stream.u")
+        number(self.v, "stream.v")
 
     def velocity(self, x, y):
         return self.u + 0.0 * y, self.v + 0.0 * x
@@ -90,8 +90,8 @@ class LinearShear(Field):
     rate: float = 0.0
 
     def __post_init__(self):
-        _number(self.u0, "stream.u0")
-        _number(self.rate, "stream.rate")
+        number(self.u0, "stream.u0")
+        number(self.rate, "stream.rate")
 
     def velocity(self, x, y):
         return self.u0 + self.rate * y, 0.0 * x
@@ -177,8 +177,8 @@ class Wind:
     direction_deg: float = 0.0
 
     def __post_init__(self):
-        _number(self.speed, "wind.speed", nonnegative=True)
-        _number(self.direction_deg, "wind.direction_deg")
+        number(self.speed, "wind.speed", nonnegative=True)
+        number(self.direction_deg, "wind.direction_deg")
 
     @property
     def direction(self) -> float:

@@ -22,8 +22,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import ScenarioError
+from .guidance.apf import apf_delta_v, run_apf
 from .model import compile_model
-from .potentials import ellipse_repulsion
+from .potentials import EllipseRepulsive, ellipse_repulsion
+from .simulate import initial_state
 from .vehicles import Motorboat, Sailboat
 
 
@@ -57,7 +59,6 @@ def _law(scenario, model, x, params, n, mu):
         radius, xc, yc = params[3 * i], params[3 * i + 1], params[3 * i + 2]
         phi = phi + ellipse_repulsion(r, goal, (xc, yc), radius, mu, apf.Q)
     grad = ca.gradient(phi, r)
-    from .guidance.apf import apf_delta_v
     dv = apf_delta_v(model, x, grad)[0]  # the APF law itself: threshold and saturation included
     if isinstance(scenario.vehicle, Motorboat):
         return dv / apf.dt
@@ -94,7 +95,6 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     path (x(y), e.g. the OCP's).  Obstacles start evenly spread in y over the
     stream, at ``x_init`` (default: midway between start and goal), radius
     ``radius0``; radii are kept in [1, 50] m and the path outside every obstacle."""
-    from .simulate import initial_state
     tic = time.perf_counter()
     ry = np.asarray(reference_y, float)
     rx = np.asarray(reference_x, float)
@@ -153,12 +153,10 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
 
 
 def _nominal_time(scenario) -> float:
-    from .api import solve
-    return float(solve(scenario, "apf").t_f)
+    return float(run_apf(scenario).t_f)
 
 
 def with_obstacles(scenario, obstacles, mu: float = 0.2):
     """The scenario with the fitted pseudo-obstacles added (ellipse repulsions)."""
-    from .potentials import EllipseRepulsive
     extra = tuple(EllipseRepulsive(float(x), float(y), float(r), mu=mu, Q=scenario.apf.Q) for r, x, y in obstacles)
     return scenario.replace(obstacles=scenario.obstacles + extra)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .discretization import rk4
 from .fields import ScaledField
 from .scenario import Scenario
 
@@ -56,24 +57,8 @@ class Model:
     step: ca.Function
     planner_step: ca.Function
 
-    @property
-    def vehicle(self):
-        return self.scenario.vehicle
-
     def control_bounds(self):
         return self.scenario.vehicle.control_bounds(self.scenario.wind)
-
-
-def rk4(f, x, u, dt, substeps):
-    """``substeps`` classic RK4 steps of length dt/substeps with the control held."""
-    h = dt / substeps
-    for _ in range(substeps):
-        k1 = f(x, u)
-        k2 = f(x + h / 2 * k1, u)
-        k3 = f(x + h / 2 * k2, u)
-        k4 = f(x + h * k3, u)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
 
 
 def _build(scenario: Scenario, scale: float) -> Model:
@@ -119,13 +104,6 @@ def _build(scenario: Scenario, scale: float) -> Model:
     return Model(scenario, scale, nx, nu, current, current_jacobian, planner_current, phi, grad_phi,
                  hess_phi, phi_goal, grad_phi_goal, dynamics, planner_dynamics, ground_velocity,
                  step, planner_step)
-
-
-def step_function(dynamics: ca.Function, substeps: int, name: str = "step") -> ca.Function:
-    """(x, u, dt) -> x_next by RK4 with ``substeps`` substeps on ``dynamics``."""
-    nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
-    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
-    return ca.Function(name, [x, u, dt], [rk4(dynamics, x, u, dt, substeps)], ["x", "u", "dt"], ["x_next"])
 
 
 def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> Model:

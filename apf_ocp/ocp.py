@@ -13,87 +13,41 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import casadi as ca
 import numpy as np
 
+from .checks import integer
+from .discretization import step_function, thesis_step
 from .errors import ScenarioError
-from .fields import ParabolicStream, SumField
-from .model import Model, compile_model, step_function
-from .vehicles import Motorboat
+from .initial_guess import apf_guess, guesses, interpolate_solution, rollout
+from .model import Model, compile_model
 from .results import Result
-from .simulate import build_result, initial_state
+from .simulate import build_result, goal_state, initial_state
 from .transcription import MultipleShooting, Solution
 
 #: RK4 substeps per interval for the open-loop check on the true plant
 CHECK_SUBSTEPS = 50
 
 
-def goal_state(scenario) -> np.ndarray:
-    x = list(scenario.goal)
-    if scenario.vehicle.has_velocity_state:
-        x += list(scenario.mission.goal_velocity)
-    return np.array(x, float)
-
-
-def parabolic_part(current):
-    if isinstance(current, ParabolicStream):
-        return current
-    if isinstance(current, SumField):
-        for part in current.parts:
-            if isinstance(part, ParabolicStream):
-                return part
-    return None
-
-
-def thesis_step(model: Model, scale: float, accel=None, nu=None) -> ca.Function:
-    """The closed-form step of Appendix A (Eq. A.3, A.7, A.10) as Listing B.6 codes it.
-
-    With the acceleration a = (a_x, a_y) held over dT, the velocity through the
-    water is updated exactly and y(t) is quadratic; x adds the exact integral of
-    the *parabolic* stream 4 U_max y (h - y)/h^2 along that y(t).  The sandbars
-    are not in it (the Listings' x-update has no sandbar term), which is the
-    difference between this discretization and the full model.
-    """
-    sc = model.scenario
-    stream = parabolic_part(sc.current)
-    if stream is None or not sc.vehicle.has_velocity_state:
-        raise ScenarioError("the thesis discretization needs a parabolic stream and a motorboat or sailboat",
-                            "ocp.discretization", sc.source)
-    h, vrm = stream.width, scale * stream.u_max
-    x = ca.SX.sym("x", 4)
-    u = ca.SX.sym("u", model.nu if nu is None else nu)
-    dT = ca.SX.sym("dT")
-    # the vehicle's own acceleration (no current term)
-    a = model.dynamics(x, u)[2:4] if accel is None else accel(x, u)
-    x_next = parabolic_stream_step(x, a[0], a[1], dT, h, vrm)
-    return ca.Function("thesis_step", [x, u, dT], [x_next], ["x", "u", "dt"], ["x_next"])
-
-
-def parabolic_stream_step(x, ax, ay, dT, h, vrm):
-    """One step of constant acceleration (ax, ay) in the parabolic stream of width
-    h and peak vrm: Eq. A.3, A.7 and A.10, the exact integral of
-    4 vrm y(t)(h - y(t))/h^2 along y(t) = y0 + v0 t + ay t^2/2 (Listings B.1, B.6, B.8)."""
-    x0, y0, u0, v0 = x[0], x[1], x[2], x[3]
-    stream_integral = (h * (y0 * dT + v0 * dT ** 2 / 2 + ay * dT ** 3 / 6)
-                       - (y0 ** 2 * dT + y0 * v0 * dT ** 2 + (v0 ** 2 + y0 * ay) * dT ** 3 / 3
-                          + v0 * ay * dT ** 4 / 4 + ay ** 2 * dT ** 5 / 20))
-    return ca.vertcat(x0 + dT * (u0 + dT / 2 * ax) + 4 * vrm / h ** 2 * stream_integral,
-                      y0 + dT * (v0 + dT / 2 * ay),
-                      u0 + dT * ax,
-                      v0 + dT * ay)
-
-
 @dataclass
 class OCPProblem:
-    """A built minimum-time NLP and what it was built from."""
+    """A built minimum-time NLP and what it was built from.
+
+    ``relaxation`` is set when the NLP is over the vehicle's convexified control
+    set; ``relaxed`` and ``coarse`` hold the seeding NLPs once built.
+    """
     scenario: object
     model: Model
     planner: Model
     step: ca.Function
     nlp: MultipleShooting
     build_s: float
+    settings: object
+    relaxation: object = None
+    relaxed: "OCPProblem | None" = None
+    coarse: "OCPProblem | None" = None
 
     @property
     def nodes(self):
@@ -107,21 +61,18 @@ class OCPProblem:
 
 def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
     """Build the NLP once for ``scenario`` (its ``[ocp]`` settings, with ``overrides``
-    as keyword arguments of :class:`~apf_ocp.scenario.OCPSettings`).
+    as keyword arguments of :class:`~apf_ocp.settings.OCPSettings`).
 
     ``relaxed`` builds the same OCP over the vehicle's convexified control set
     (:meth:`~apf_ocp.vehicles.Vehicle.relaxation`) instead.
     """
-    from dataclasses import replace
     settings = replace(scenario.ocp, **overrides) if overrides else scenario.ocp
     tic = time.perf_counter()
     model = compile_model(scenario)
     scale = settings.knowledge_scale
     planner = compile_model(scenario, knowledge_scale=scale)
     vehicle = scenario.vehicle
-    if isinstance(vehicle, Motorboat) and not math.isfinite(vehicle.accel_max):
-        raise ScenarioError("the minimum-time OCP needs bounded thrust: set vehicle.accel_max", "vehicle.accel_max",
-                            scenario.source)
+    vehicle.check_plannable(scenario.source)
     nx = len(vehicle.states)
     relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
     if relaxed and relaxation is None:
@@ -136,9 +87,10 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
         cur = planner.planner_current(xs[:2])
         dynamics = ca.Function("relaxed_dynamics", [xs, ws], [relaxation.dynamics(xs, ws, (cur[0], cur[1]))])
         lbu, ubu, path = relaxation.lbu, relaxation.ubu, relaxation.path
-    if settings.discretization == "thesis":
-        accel = None if relaxation is None else (lambda x, u: dynamics(x, u)[2:4])
-        step = thesis_step(model, scale, accel=accel, nu=nu)
+    if settings.discretization == "thesis":  # the acceleration rows of the (relaxed) dynamics, held
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        accel = ca.Function("accel", [xs, us], [dynamics(xs, us)[2:4]])
+        step = thesis_step(scenario, accel, nu, scale)
     else:
         step = step_function(dynamics, settings.substeps, "planner_rk4")
     lbx, ubx = [-math.inf] * nx, [math.inf] * nx
@@ -147,113 +99,7 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
                            tol=settings.tol, free_terminal=(0,) if settings.free_final_x else ())
-    problem = OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic)
-    problem.settings = settings
-    problem.relaxation = relaxation
-    return problem
-
-
-# ---------------------------------------------------------------- initial guesses
-
-
-def rollout(step: ca.Function, x0, controls, dt) -> np.ndarray:
-    """States under piecewise-constant ``controls`` through ``step`` (N+1 rows)."""
-    xs = [np.asarray(x0, float)]
-    for u in controls:
-        xs.append(np.asarray(step(xs[-1], u, dt)).ravel())
-    return np.array(xs)
-
-
-def _t_guess(problem: OCPProblem) -> float:
-    sc = problem.scenario
-    if problem.settings.t_f_guess > 0:
-        return problem.settings.t_f_guess
-    dist = float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1]))
-    v = sc.vehicle
-    if hasattr(v, "speed"):
-        return dist / v.speed
-    if hasattr(v, "accel_max") and math.isfinite(v.accel_max):
-        return 2.0 * math.sqrt(dist / v.accel_max) * 1.1  # bang-bang rest to rest, plus margin
-    if sc.wind is not None and sc.wind.speed > 0:
-        return 2.0 * math.sqrt(dist / (0.5 * sc.wind.speed))  # half the wind's push, rest to rest
-    return max(dist, 1.0)
-
-
-def line_guess(problem: OCPProblem, t_f: float, controls=None) -> np.ndarray:
-    """States on the straight line start -> goal (velocity of a rest-to-rest
-    profile), controls given or mid-range."""
-    sc, N = problem.scenario, problem.nodes
-    start, goal = initial_state(sc), goal_state(sc)
-    s = np.linspace(0.0, 1.0, N + 1)
-    states = start[None, :] + s[:, None] * (goal - start)[None, :]
-    if sc.vehicle.has_velocity_state:
-        d = np.asarray(sc.goal) - np.asarray(sc.start)
-        speed_profile = 6.0 * s * (1.0 - s) / t_f  # derivative of 3s^2 - 2s^3
-        states[:, 2:4] = speed_profile[:, None] * d[None, :]
-        states[:, :2] = np.asarray(sc.start)[None, :] + (3 * s ** 2 - 2 * s ** 3)[:, None] * d[None, :]
-    if controls is None:
-        controls = _default_controls(problem)
-    return problem.nlp.pack(states, np.broadcast_to(controls, (N, problem.nlp.nu)), t_f)
-
-
-def _default_controls(problem):
-    sc = problem.scenario
-    relaxation = getattr(problem, "relaxation", None)
-    if relaxation is not None:  # the middle of the convexified set, no drag
-        return np.array(list(relaxation.center) + [0.0] * (len(relaxation.controls) - 2), float)
-    lbu, ubu = sc.vehicle.control_bounds(sc.wind)
-    out = []
-    for lo, hi in zip(lbu, ubu):
-        if math.isfinite(lo) and math.isfinite(hi):
-            out.append(0.5 * (lo + hi))
-        else:
-            out.append(0.0)
-    if hasattr(sc.vehicle, "speed"):  # heading boat: head for the goal
-        out[0] = math.atan2(sc.goal[1] - sc.start[1], sc.goal[0] - sc.start[0])
-    if sc.vehicle.kind == "sailboat":
-        out[1] = lbu[1]  # no drag
-    if sc.vehicle.kind == "motorboat":
-        out = [0.0, 0.0]
-    return np.array(out, float)
-
-
-def guesses(problem: OCPProblem, count: int) -> list[tuple[str, np.ndarray]]:
-    """``count`` initial guesses for ``problem``, the default one first: straight
-    rest-to-rest lines with final times around the heuristic guess and, for a
-    sail, sail angles spread over its range (with and without drag)."""
-    sc = problem.scenario
-    t0 = _t_guess(problem)
-    base = _default_controls(problem)
-    lbu, ubu = sc.vehicle.control_bounds(sc.wind)
-    sail = sc.vehicle.kind in ("sailboat", "sailboat_kinematic") and getattr(problem, "relaxation", None) is None
-    factors = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)
-    fractions = (0.15, 0.5, 0.85, 0.3, 0.7)
-    out = []
-    k = 0
-    while len(out) < count:
-        f = factors[k % len(factors)]
-        u = base.copy()
-        label = f"line T={t0 * f:.3g}s"
-        if sail:
-            frac = fractions[k % len(fractions)]
-            u[0] = lbu[0] + frac * (ubu[0] - lbu[0])
-            if sc.vehicle.kind == "sailboat":
-                u[1] = ubu[1] if k % 2 == 0 else lbu[1]
-            label += f" sail={math.degrees(u[0]):.0f}deg"
-        out.append((label, line_guess(problem, t0 * f, u)))
-        k += 1
-    return out
-
-
-def interpolate_solution(sol: Solution, nodes: int):
-    """A solution on another grid: states linearly, controls piecewise constant."""
-    n = len(sol.controls)
-    tc = np.linspace(0.0, sol.t_f, n + 1)
-    tf = np.linspace(0.0, sol.t_f, nodes + 1)
-    states = np.array([np.interp(tf, tc, sol.states[:, i]) for i in range(sol.states.shape[1])]).T
-    mid = 0.5 * (tf[:-1] + tf[1:])
-    idx = np.minimum((mid / (sol.t_f / n)).astype(int), n - 1)
-    return states, sol.controls[idx], sol.t_f
+    return OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic, settings, relaxation)
 
 
 # ---------------------------------------------------------------- solving
@@ -271,26 +117,26 @@ def coarse_problem(problem: OCPProblem) -> OCPProblem:
     isolated intervals where the sail luffs at its bound.  Refining the best
     coarse optima is how the default solve finds the best fine optimum.
     """
-    if getattr(problem, "_coarse", None) is None:
+    if problem.coarse is None:
         s = asdict(problem.settings)
         nodes = max(6, min(COARSE_NODES, s["nodes"] // 3))
         s["substeps"] = min(100, max(1, math.ceil(s["substeps"] * s["nodes"] / nodes)))
         s["nodes"] = nodes
-        problem._coarse = build_ocp(problem.scenario, relaxed=problem.relaxation is not None, **s)
-    return problem._coarse
+        problem.coarse = build_ocp(problem.scenario, relaxed=problem.relaxation is not None, **s)
+    return problem.coarse
 
 
 def relaxed_problem(problem: OCPProblem) -> OCPProblem | None:
     """The OCP over the convexified control set (built once), or None."""
-    if getattr(problem, "_relaxed", None) is None:
+    if problem.relaxed is None:
         sc = problem.scenario
         if sc.vehicle.relaxation(sc.wind) is None:
             return None
         s = asdict(problem.settings)
         # SQP needs a good start itself, so IPOPT solves its seed
         s["solver"] = "ipopt" if s["solver"] == "sqpmethod" else s["solver"]
-        problem._relaxed = build_ocp(sc, relaxed=True, **s)
-    return problem._relaxed
+        problem.relaxed = build_ocp(sc, relaxed=True, **s)
+    return problem.relaxed
 
 
 def strategy(problem: OCPProblem) -> str:
@@ -355,27 +201,6 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
     return _best(refined), sols + refined
 
 
-def apf_guess(problem: OCPProblem) -> np.ndarray:
-    """The baseline APF's closed-loop rollout (in the true current), resampled
-    onto the OCP grid: positions and velocities at the nodes, controls held."""
-    from .guidance.apf import APFGuidance
-    from .simulate import simulate
-    planner = problem.planner
-    law = APFGuidance(problem.model)
-    roll = simulate(planner, law, problem.scenario.apf.dt)
-    N = problem.nodes
-    T = float(roll.t[-1])
-    tn = np.linspace(0.0, T, N + 1)
-    states = np.array([np.interp(tn, roll.t, roll.states[:, i]) for i in range(roll.states.shape[1])]).T
-    states[-1] = goal_state(problem.scenario)
-    mid = 0.5 * (tn[:-1] + tn[1:])
-    idx = np.minimum(np.searchsorted(roll.t, mid) - 1, len(roll.controls) - 1).clip(0)
-    lbu, ubu = problem.nlp.lbw[problem.nlp._u_index[0].start:problem.nlp._u_index[0].stop], \
-        problem.nlp.ubw[problem.nlp._u_index[0].start:problem.nlp._u_index[0].stop]
-    controls = np.clip(roll.controls[idx], lbu, ubu)
-    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
-
-
 def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix=""):
     sols = []
     for label, guess in guesses_list:
@@ -387,7 +212,7 @@ def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix=""):
 
 def seed_build_s(problem: OCPProblem) -> float:
     """Build time of the NLPs the default solve adds (relaxed seed, coarse grid)."""
-    return sum(q.build_s for q in (getattr(problem, "_relaxed", None), getattr(problem, "_coarse", None)) if q)
+    return sum(q.build_s for q in (problem.relaxed, problem.coarse) if q is not None)
 
 
 def _best(sols):
@@ -409,8 +234,7 @@ def run_ocp(scenario, progress=None, starts=None, **options) -> "Result":
     if options:
         raise ScenarioError(f"unknown option(s) for method ocp: {', '.join(sorted(options))}", source="<python>")
     if starts is not None:
-        from .scenario import _integer
-        starts = _integer(starts, "starts", lo=1, hi=64)
+        starts = integer(starts, "starts", lo=1, hi=64)
     problem = build_ocp(scenario)
     best, sols = solve_problem(problem, starts=starts)
     return ocp_result(problem, best, sols)
@@ -459,7 +283,6 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
                          "iterations": s.iterations, "solve_s": s.solve_s, "status": s.return_status}
                         for s in sols],
              "solver": settings.solver}
-    from dataclasses import asdict
     solve_s = sum(s.solve_s for s in sols)
     res = build_result("ocp", model, t, states, best.controls, control_t,
                        build_s=problem.build_s + seed_build_s(problem),

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
-from .checks import _matrix2, _number
+from .checks import matrix2, number
 
 
 def _as_matrix(Q) -> ca.DM:
@@ -22,9 +22,6 @@ def _as_matrix(Q) -> ca.DM:
 
 class Potential:
     def value(self, p, goal):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def to_dict(self) -> dict:  # pragma: no cover - interface
         raise NotImplementedError
 
 
@@ -36,9 +33,6 @@ class QuadraticAttractive(Potential):
     def value(self, p, goal):
         r = p - goal
         return 0.5 * ca.mtimes([r.T, _as_matrix(self.Q), r])
-
-    def to_dict(self):
-        return {"type": "quadratic", "Q": [list(row) for row in self.Q]}
 
 
 @dataclass(frozen=True)
@@ -58,9 +52,6 @@ class GaussianAttractive(Potential):
         r = p - goal
         return -self.lam * ca.exp(-0.5 * ((r[0] / self.sigma_x) ** 2 + (r[1] / self.sigma_y) ** 2))
 
-    def to_dict(self):
-        return {"type": "gaussian", "lambda": self.lam, "sigma_x": self.sigma_x, "sigma_y": self.sigma_y}
-
 
 @dataclass(frozen=True)
 class HarmonicAttractive(Potential):
@@ -79,10 +70,6 @@ class HarmonicAttractive(Potential):
         r = p - goal
         flow = -self.uniform_speed * (p[0] * math.cos(a) + p[1] * math.sin(a))
         return flow + self.lam / (2 * math.pi) * 0.5 * ca.log(r[0] ** 2 + r[1] ** 2 + self.eps ** 2)
-
-    def to_dict(self):
-        return {"type": "harmonic", "lambda": self.lam, "uniform_speed": self.uniform_speed,
-                "uniform_angle_deg": self.uniform_angle_deg, "eps": self.eps}
 
 
 @dataclass(frozen=True)
@@ -105,18 +92,14 @@ class EllipseRepulsive(Potential):
     about_origin: bool = False
 
     def __post_init__(self):
-        _number(self.xc, "obstacles.xc")
-        _number(self.yc, "obstacles.yc")
-        _number(self.radius, "obstacles.radius", positive=True)
-        _number(self.mu, "obstacles.mu", nonnegative=True)
-        _matrix2(self.Q, "obstacles.Q")
+        number(self.xc, "obstacles.xc")
+        number(self.yc, "obstacles.yc")
+        number(self.radius, "obstacles.radius", positive=True)
+        number(self.mu, "obstacles.mu", nonnegative=True)
+        matrix2(self.Q, "obstacles.Q")
 
     def value(self, p, goal):
         return ellipse_repulsion(p, goal, (self.xc, self.yc), self.radius, self.mu, self.Q, self.about_origin)
-
-    def to_dict(self):
-        return {"type": "ellipse", "xc": self.xc, "yc": self.yc, "radius": self.radius,
-                "mu": self.mu, "Q": [list(row) for row in self.Q], "about_origin": self.about_origin}
 
 
 def ellipse_repulsion(p, goal, center, radius, mu, Q, about_origin=False):
@@ -140,19 +123,15 @@ class ExponentialRepulsive(Potential):
     sigma: float = 100.0
 
     def __post_init__(self):
-        _number(self.xc, "obstacles.xc")
-        _number(self.yc, "obstacles.yc")
-        _number(self.lam, "obstacles.lambda", nonnegative=True)
-        _matrix2(self.N, "obstacles.N")
-        _number(self.sigma, "obstacles.sigma", positive=True)
+        number(self.xc, "obstacles.xc")
+        number(self.yc, "obstacles.yc")
+        number(self.lam, "obstacles.lambda", nonnegative=True)
+        matrix2(self.N, "obstacles.N")
+        number(self.sigma, "obstacles.sigma", positive=True)
 
     def value(self, p, goal):
         r = p - ca.DM([self.xc, self.yc])
         return self.lam * ca.exp(-ca.mtimes([r.T, _as_matrix(self.N), r]) / self.sigma)
-
-    def to_dict(self):
-        return {"type": "exponential", "xc": self.xc, "yc": self.yc, "lambda": self.lam,
-                "N": [list(row) for row in self.N], "sigma": self.sigma}
 
 
 @dataclass(frozen=True)
@@ -164,18 +143,14 @@ class InverseDistanceRepulsive(Potential):
     eps: float = 0.0
 
     def __post_init__(self):
-        _number(self.xc, "obstacles.xc")
-        _number(self.yc, "obstacles.yc")
-        _number(self.lam, "obstacles.lambda", nonnegative=True)
-        _number(self.eps, "obstacles.eps", nonnegative=True)
+        number(self.xc, "obstacles.xc")
+        number(self.yc, "obstacles.yc")
+        number(self.lam, "obstacles.lambda", nonnegative=True)
+        number(self.eps, "obstacles.eps", nonnegative=True)
 
     def value(self, p, goal):
         r = p - ca.DM([self.xc, self.yc])
         return self.lam / ca.sqrt(ca.sumsqr(r) + self.eps ** 2)
-
-    def to_dict(self):
-        return {"type": "inverse_distance", "xc": self.xc, "yc": self.yc, "lambda": self.lam,
-                "eps": self.eps}
 
 
 @dataclass(frozen=True)
@@ -188,9 +163,6 @@ class PotentialSum(Potential):
         for term in self.terms:
             total = total + term.value(p, goal)
         return total
-
-    def to_dict(self):
-        return {"type": "sum", "terms": [t.to_dict() for t in self.terms]}
 
 
 ATTRACTIVE_TYPES = {"quadratic": QuadraticAttractive, "gaussian": GaussianAttractive,

@@ -1,9 +1,11 @@
-"""Closed-loop propagation with the compiled dynamics, and the thesis's metrics.
+"""The one closed loop: a guidance law against the true plant, its end rules and metrics.
 
 The plant is always the true scenario (``Model.step``, RK4 with substeps on the
-true current); a guidance law sees only the state and its own model.  A run
-ends at the finish (the goal's y line, or the goal itself), at ``t_max``, or
-when the state stops being finite.
+true current); a guidance law sees only the state and its own model.  Every
+closed-loop method (APF, continuous control, the RH hybrid) is a :class:`Law`
+that :func:`simulate` drives; no other code advances the plant.  A run ends at
+the finish line, at the goal (within goal_tol, at most speed_tol), at
+``t_max``, at the step cap, or when the state stops being finite.
 """
 from __future__ import annotations
 
@@ -13,13 +15,36 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ScenarioError
 from .model import Model
 from .results import Compute, Result
-from .scenario import Mission
 
-
-#: the most steps one closed-loop run may take (t_max / dt)
+#: the most steps one closed-loop run may take
 MAX_STEPS = 10_000_000
+
+
+class Law:
+    """A guidance law: ``law(t, x) -> u`` [model units], held for ``law.hold`` [s].
+
+    ``hold`` is read after each call, so a law may hold its controls for varying
+    lengths (the hybrid's plan intervals, its APF fallback).  ``counters`` and
+    ``iterations`` go into the Result; with ``stops_at_goal`` a run that reaches
+    the goal at rest ends there under ``finish = "line"`` too; ``compute_times`` (per update, when the
+    law measures its own) replaces the per-call timings; ``commanded_position``,
+    when set, is where the law expected to be after the step (Fig. 3.8);
+    ``extras(n)`` adds method data for a run of n controls.
+    """
+    hold: float = 0.1
+    stops_at_goal: bool = False
+    iterations: int = 0
+    compute_times: list | None = None
+    commanded_position = None
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def extras(self, n_controls: int) -> dict:
+        return {}
 
 
 @dataclass
@@ -34,6 +59,22 @@ class Rollout:
     commanded_positions: np.ndarray | None = None
 
 
+def initial_state(scenario) -> np.ndarray:
+    """The start [m] and, for vehicles with velocity states, mission.start_velocity."""
+    x0 = list(scenario.start)
+    if scenario.vehicle.has_velocity_state:
+        x0 += list(scenario.mission.start_velocity)
+    return np.array(x0, float)
+
+
+def goal_state(scenario) -> np.ndarray:
+    """The goal [m] and, for vehicles with velocity states, mission.goal_velocity."""
+    x = list(scenario.goal)
+    if scenario.vehicle.has_velocity_state:
+        x += list(scenario.mission.goal_velocity)
+    return np.array(x, float)
+
+
 def ground_velocities(model: Model, states, controls) -> np.ndarray:
     """Ground velocity at every node; a node uses the control of the interval it starts
     (the last node the last control)."""
@@ -45,16 +86,17 @@ def ground_velocities(model: Model, states, controls) -> np.ndarray:
     return out
 
 
-def _crossed(mission: Mission, start_y: float, goal_y: float, y: float) -> bool:
+def crossed_line(mission, start_y: float, goal_y: float, y: float) -> bool:
+    """Whether y has reached the finish line (the goal's y, within finish_tol)."""
     sign = 1.0 if goal_y >= start_y else -1.0
     return sign * (y - goal_y) >= -mission.finish_tol
 
 
-def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = None,
-             t_max: float | None = None, progress=None) -> Rollout:
-    """Run ``law(t, x) -> u`` in closed loop with the true plant, holding each
-    control for ``dt`` [s].  ``law`` may have ``commanded_position`` (the position
-    the law expected to reach, for Fig. 3.8)."""
+def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None = None,
+             progress=None) -> Rollout:
+    """Run ``law(t, x) -> u`` in closed loop with the true plant ``model.step``,
+    holding each control for ``law.hold`` [s], until an end rule fires (see the
+    module docstring)."""
     scenario = model.scenario
     mission = mission or scenario.mission
     t_max = mission.t_max if t_max is None else t_max
@@ -62,41 +104,43 @@ def simulate(model: Model, law, dt: float, x0=None, mission: Mission | None = No
         x0 = initial_state(scenario)
     goal = np.asarray(scenario.goal, float)
     start_y, goal_y = scenario.start[1], scenario.goal[1]
-    n_max = int(math.ceil(t_max / dt - 1e-9))
-    if n_max > MAX_STEPS:
-        from .errors import ScenarioError
-        raise ScenarioError(f"t_max / dt = {n_max:.3g} steps is more than the {MAX_STEPS:.0e} a run may take",
-                            "mission.t_max", scenario.source)
+    if t_max / law.hold > MAX_STEPS:
+        raise ScenarioError(f"t_max / dt = {t_max / law.hold:.3g} steps is more than the {MAX_STEPS:.0e} a run "
+                            "may take", "mission.t_max", scenario.source)
     ts, xs, us, cmd, step_times = [0.0], [np.asarray(x0, float)], [], [], []
     ended = "t_max"
-    x = xs[0]
-    for k in range(n_max):
-        t = k * dt
+    x, t = xs[0], 0.0
+    for k in range(MAX_STEPS):
+        if t >= t_max - 1e-9:
+            break
         tic = time.perf_counter()
         u = np.asarray(law(t, x), float).ravel()
         step_times.append(time.perf_counter() - tic)
-        cmd.append(getattr(law, "commanded_position", None))
+        dt = law.hold
+        cmd.append(law.commanded_position)
         x_next = np.asarray(model.step(x, u, dt)).ravel()
         if not np.all(np.isfinite(x_next)):
             ended = "non_finite"
             cmd.pop()
             break
+        t = t + dt
         us.append(u)
-        ts.append(t + dt)
+        ts.append(t)
         xs.append(x_next)
         x = x_next
         if progress is not None and k % 200 == 0:
-            progress(t + dt, t_max)
-        if mission.finish == "line":
-            if _crossed(mission, start_y, goal_y, x[1]):
-                _end_on_line(model, ts, xs, u, goal_y)
-                ended = "finish_line"
-                break
-        else:
+            progress(t, t_max)
+        if mission.finish == "line" and crossed_line(mission, start_y, goal_y, x[1]):
+            _end_on_line(model, ts, xs, u, goal_y)
+            ended = "finish_line"
+            break
+        if mission.finish == "goal" or law.stops_at_goal:
             speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u)).ravel()))
             if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
                 ended = "goal"
                 break
+    else:
+        ended = "step_cap"
     commanded = None
     if cmd and all(c is not None for c in cmd):
         commanded = np.array(cmd, float)
@@ -127,13 +171,6 @@ def _end_on_line(model, ts, xs, u, goal_y):
             lo, flo = h, fh
     xs[-1] = xh
     ts[-1] = ts[-2] + h
-
-
-def initial_state(scenario) -> np.ndarray:
-    x0 = list(scenario.start)
-    if scenario.vehicle.has_velocity_state:
-        x0 += list(scenario.mission.start_velocity)
-    return np.array(x0, float)
 
 
 def metrics(model: Model, states, controls, t) -> dict:
@@ -196,3 +233,20 @@ def build_result(method: str, model: Model, t, states, controls, control_t, *, b
     return Result(method=method, scenario=scenario.name, status=status, compute=compute,
                   trajectory=trajectory, controls=ctrl, message=message or f"ended at {ended}",
                   counters=dict(counters or {}), settings=dict(settings or {}), extra=dict(extra or {}), **m)
+
+
+def run_law(method: str, model: Model, law: Law, build_s: float, progress=None, settings=None) -> Result:
+    """Simulate ``law`` on ``model``'s plant and report it: the one path of every
+    closed-loop method (``build_s`` is the model and law set-up time)."""
+    tic = time.perf_counter()
+    roll = simulate(model, law, progress=progress)
+    solve_s = time.perf_counter() - tic
+    n = len(roll.controls)
+    extra = dict(law.extras(n))
+    if roll.commanded_positions is not None:
+        extra["commanded_positions"] = {"x": roll.commanded_positions[:, 0].tolist(),
+                                        "y": roll.commanded_positions[:, 1].tolist()}
+    step_times = roll.step_times if law.compute_times is None else law.compute_times
+    return build_result(method, model, roll.t, roll.states, roll.controls, roll.t, build_s=build_s,
+                        solve_s=solve_s, step_times=step_times, iterations=law.iterations, ended=roll.ended,
+                        counters=law.counters, settings=settings, extra=extra)

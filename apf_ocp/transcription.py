@@ -1,15 +1,22 @@
 """Direct multiple shooting: the one place that turns a discrete model into an NLP.
 
-The free final time T is carried as an extra state (T_{k+1} = T_k), so every
+With a free final time T, T is carried as an extra state (T_{k+1} = T_k), so every
 stage has the same shape and the NLP keeps its stage structure (fatrop detects
-it; IPOPT's sparse factorisation likes it).  Decision variables are ordered
-stage-wise, [z_0, u_0, z_1, u_1, ..., z_N] with z_k = [x_k; T_k], and so are the
-constraints.  The NLP is built once; the start, the goal (or any other
-parameters) and the initial guess are inputs of every solve, so repeated solves
-pay no build cost.
+it; IPOPT's sparse factorisation likes it).  With a fixed horizon T is a constant,
+not a variable: the T_k rows would be linearly dependent (sqpmethod's QP then
+fails with "Search direction becomes too small").  Decision variables are ordered
+stage-wise, [z_0, u_0, z_1, u_1, ..., z_N] with z_k = x_k (fixed T) or [x_k; T_k],
+and so are the constraints.  The NLP is built once; the start, the goal (or any
+other parameters) and the initial guess are inputs of every solve, so repeated
+solves pay no build cost.
+
+Stage API (as acados's per-stage get/set): ``x_slice(k)``, ``u_slice(k)``,
+``control_bounds(k)`` / ``set_control_bounds(k, lo, hi)``, and ``shift`` of the
+primal and both duals by whole intervals for a receding-horizon warm start.
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,6 +35,11 @@ SOLVER_DEFAULTS = {
                   "hessian_approximation": "exact", "convexify_strategy": "regularize",
                   "error_on_fail": False},
 }
+
+#: IPOPT options of the warm-start instance: start at the given point and multipliers
+IPOPT_WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+              "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+              "warm_start_mult_bound_push": 1e-9, "mu_strategy": "monotone", "mu_init": 1e-6}
 
 
 @dataclass
@@ -54,21 +66,24 @@ class MultipleShooting:
     ``step(x, u, dt) -> x_next`` is the discrete model (a CasADi Function);
     ``lbu``/``ubu`` box the controls, ``lbx``/``ubx`` the states (banks),
     ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm).
-    With ``free_time`` the final time is a variable in [t_min, t_max]; the cost
-    is T + ``terminal_cost(x_N, p)`` (+ the sum of ``stage_cost(x_k, p) T/N`` over
-    the nodes k = 1..N, when given).  ``terminal`` = "fixed" pins x_N to the goal
-    parameter, except the state indices in ``free_terminal``.  Parameters
-    p = [x_start, x_goal, extra...].
+    The final time is a variable in [t_min, t_max], or the constant
+    ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
+    (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
+    ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
+    indices in ``free_terminal``.  Parameters p = [x_start, x_goal, extra...].
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
                  free_terminal=(), stage_cost=None):
+        if terminal not in ("fixed", "free"):
+            raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         tic = time.perf_counter()
         self.nx, self.nu, self.N = nx, nu, nodes
         self.solver_name = solver
-        self.nz = nx + 1
+        self.fixed_time = None if fixed_time is None else float(fixed_time)
+        self.nz = nx if self.fixed_time is not None else nx + 1
         N = nodes
         Z = [ca.SX.sym(f"z{k}", self.nz) for k in range(N + 1)]
         U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
@@ -77,96 +92,179 @@ class MultipleShooting:
         self.np = p.numel()
         lbx = [-math.inf] * nx if lbx is None else list(lbx)
         ubx = [math.inf] * nx if ubx is None else list(ubx)
-        if fixed_time is not None:
-            t_min = t_max = float(fixed_time)
-        w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
-        self._z_index, self._u_index = [], []
-        # stage-wise: z_k, u_k; constraints of stage k: (initial), path, gap
+        z_lo, z_hi = (lbx, ubx) if self.fixed_time is not None else (lbx + [t_min], ubx + [t_max])
         path_fn = None
         if path is not None:
             u_sym = ca.SX.sym("u", nu)
             gp = path(u_sym)
             if gp:
                 path_fn = ca.Function("path", [u_sym], [ca.vertcat(*gp)])
-        stepN = ca.Function("stage", [Z[0], U[0]],
-                            [ca.vertcat(step(Z[0][:nx], U[0], Z[0][nx] / N), Z[0][nx])])
-        for k in range(N + 1):
+        z_sym, u_sym = Z[0], U[0]
+        if self.fixed_time is None:
+            stage = ca.vertcat(step(z_sym[:nx], u_sym, z_sym[nx] / N), z_sym[nx])
+        else:
+            stage = step(z_sym, u_sym, self.fixed_time / N)
+        stage_fn = ca.Function("stage", [z_sym, u_sym], [stage])
+        w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
+        self._z_index, self._u_index, self._g_stage = [], [], []
+
+        def add_g(expr, lo, hi):
+            g.append(expr)
+            lbg.extend(lo)
+            ubg.extend(hi)
+
+        for k in range(N + 1):  # stage-wise: z_k, u_k; then stage k's constraints
             self._z_index.append(range(len(lbw), len(lbw) + self.nz))
             w.append(Z[k])
-            lbw += lbx + [t_min]
-            ubw += ubx + [t_max]
+            lbw += z_lo
+            ubw += z_hi
             if k == 0:
-                g.append(Z[0][:nx] - x_start)
-                lbg += [0.0] * nx
-                ubg += [0.0] * nx
+                add_g(Z[0][:nx] - x_start, [0.0] * nx, [0.0] * nx)
+                self._g_initial = range(0, nx)
             if k == N:
                 break
             self._u_index.append(range(len(lbw), len(lbw) + nu))
             w.append(U[k])
             lbw += list(lbu)
             ubw += list(ubu)
-            g.append(Z[k + 1] - stepN(Z[k], U[k]))  # fatrop wants x_{k+1} - F(x_k, u_k)
-            lbg += [0.0] * self.nz
-            ubg += [0.0] * self.nz
+            first = len(lbg)
+            add_g(Z[k + 1] - stage_fn(Z[k], U[k]), [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
             if path_fn is not None:
                 gk = path_fn(U[k])
-                g.append(gk)
-                lbg += [-math.inf] * gk.numel()
-                ubg += [0.0] * gk.numel()
+                add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
+            self._g_stage.append(range(first, len(lbg)))
         xN = Z[N][:nx]
-        if terminal not in ("fixed", "free"):
-            raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         if terminal == "fixed":
             pinned = [i for i in range(nx) if i not in set(free_terminal)]
-            g.append(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]))
-            lbg += [0.0] * len(pinned)
-            ubg += [0.0] * len(pinned)
-        cost = Z[0][nx] if fixed_time is None else 0
+            add_g(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]), [0.0] * len(pinned), [0.0] * len(pinned))
+        T = Z[0][nx] if self.fixed_time is None else self.fixed_time
+        cost = Z[0][nx] if self.fixed_time is None else 0
         if terminal_cost is not None:
             cost = cost + terminal_cost(xN, p)
         if stage_cost is not None:  # sum over the nodes after the first, times the interval length
             for k in range(1, N + 1):
-                cost = cost + stage_cost(Z[k][:nx], p) * Z[k][nx] / N
+                Tk = Z[k][nx] if self.fixed_time is None else T
+                cost = cost + stage_cost(Z[k][:nx], p) * Tk / N
         self.lbw, self.ubw = np.array(lbw, float), np.array(ubw, float)
         self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
         nlp = {"x": ca.vertcat(*w), "p": p, "f": cost, "g": ca.vertcat(*g)}
         opts = _solver_options(solver, solver_options, max_iter, tol)
         if solver == "fatrop":
             opts["equality"] = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
-        self._nlp, self._opts = nlp, opts
+        self.nlp, self.options = nlp, opts
         self.solver = ca.nlpsol("ocp", solver, nlp, opts)
         self._warm_solver = None
         self.build_s = time.perf_counter() - tic
 
+    # -- the stage API
+    @property
+    def nw(self) -> int:
+        return len(self.lbw)
+
+    @property
+    def ng(self) -> int:
+        return len(self.lbg)
+
+    def x_slice(self, k: int) -> slice:
+        """Where the state x_k (without T) lies in w, k = 0..N."""
+        idx = self._z_index[k]
+        return slice(idx.start, idx.start + self.nx)
+
+    def u_slice(self, k: int) -> slice:
+        """Where the control u_k lies in w, k = 0..N-1."""
+        idx = self._u_index[k]
+        return slice(idx.start, idx.stop)
+
+    def control_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.u_slice(k)
+        return self.lbw[s].copy(), self.ubw[s].copy()
+
+    def set_control_bounds(self, k: int, lo, hi) -> None:
+        s = self.u_slice(k)
+        self.lbw[s], self.ubw[s] = lo, hi
+
+    def state_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.x_slice(k)
+        return self.lbw[s].copy(), self.ubw[s].copy()
+
+    def shift_indices(self, n: int) -> tuple[list, list, list]:
+        """Index maps for a shift by ``n`` intervals: new[i] = old[map[i]] for the
+        primal w, the bound multipliers lam_w and the constraint multipliers lam_g.
+
+        Primal: stage k takes z_{k+n} and u_{k+n}; past the end the last state and
+        control are repeated.  Multipliers: stage k (its z, u and constraints) takes
+        stage min(k + n, N - 1)'s; the initial-state and terminal rows keep theirs.
+        """
+        N = self.N
+        iw, ilw, ig = [], [], []
+        for k in range(N + 1):
+            iw += list(self._z_index[min(k + n, N)])
+            if k < N:
+                iw += list(self._u_index[min(k + n, N - 1)])
+                src = min(k + n, N - 1)
+                ilw += list(self._z_index[src]) + list(self._u_index[src])
+        ilw += list(self._z_index[N])
+        ig += list(self._g_initial)
+        for k in range(N):
+            ig += list(self._g_stage[min(k + n, N - 1)])
+        ig += list(range(self._g_stage[-1].stop, self.ng))
+        return iw, ilw, ig
+
+    def shift(self, w, lam_w, lam_g, n: int):
+        """The primal and both duals shifted by ``n`` intervals (NumPy arrays or
+        CasADi symbols alike), for a receding-horizon warm start."""
+        iw, ilw, ig = self.shift_indices(n)
+        return w[iw], lam_w[ilw], lam_g[ig]
+
+    def with_initial_state(self, w, x0):
+        """w with x_0 replaced by ``x0`` (NumPy or CasADi)."""
+        s = self.x_slice(0)
+        if isinstance(w, np.ndarray):
+            w = w.copy()
+            w[s] = x0
+            return w
+        return ca.vertcat(x0, w[s.stop:]) if s.start == 0 else ca.vertcat(w[:s.start], x0, w[s.stop:])
+
     # -- packing
-    def pack(self, states, controls, t_f) -> np.ndarray:
-        w = np.zeros(len(self.lbw))
-        for k, idx in enumerate(self._z_index):
-            w[idx.start:idx.stop - 1] = states[k]
-            w[idx.stop - 1] = t_f
-        for k, idx in enumerate(self._u_index):
-            w[idx.start:idx.stop] = controls[k]
+    def pack(self, states, controls, t_f=None) -> np.ndarray:
+        w = np.zeros(self.nw)
+        for k in range(self.N + 1):
+            w[self.x_slice(k)] = states[k]
+            if self.fixed_time is None:
+                w[self._z_index[k].stop - 1] = t_f
+        for k in range(self.N):
+            w[self.u_slice(k)] = controls[k]
         return w
 
     def unpack(self, w):
         w = np.asarray(w).ravel()
-        states = np.array([w[idx.start:idx.stop - 1] for idx in self._z_index])
-        controls = np.array([w[idx.start:idx.stop] for idx in self._u_index])
-        return states, controls, float(w[self._z_index[0].stop - 1])
+        states = np.array([w[self.x_slice(k)] for k in range(self.N + 1)])
+        controls = np.array([w[self.u_slice(k)] for k in range(self.N)])
+        t_f = self.fixed_time if self.fixed_time is not None else float(w[self._z_index[0].stop - 1])
+        return states, controls, t_f
 
     def warm_solver(self):
-        """An IPOPT instance set up for warm starts (built once, on first use)."""
+        """The solver set up for warm starts (IPOPT: from the given point and
+        multipliers), built once, on first use."""
         if self._warm_solver is None:
-            opts = dict(self._opts)
+            opts = copy.deepcopy(self.options)
             if self.solver_name == "ipopt":
-                ip = dict(opts.get("ipopt", {}))
-                ip.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
-                           "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
-                           "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9,
-                           "mu_strategy": "monotone", "mu_init": 1e-6})
-                opts["ipopt"] = ip
-            self._warm_solver = ca.nlpsol("ocp_warm", self.solver_name, self._nlp, opts)
+                opts["ipopt"].update(IPOPT_WARM)
+            self._warm_solver = ca.nlpsol("ocp_warm", self.solver_name, self.nlp, opts)
         return self._warm_solver
+
+    def kkt_function(self) -> ca.Function:
+        """(w, p, lam_w, lam_g) -> (primal violation, |grad L|_inf): the first-order
+        optimality check of a returned point, so a success flag does not depend on
+        a solver's own report (generated solvers return 0 whatever happened)."""
+        w, p = self.nlp["x"], self.nlp["p"]
+        lam_w, lam_g = ca.SX.sym("lam_w", self.nw), ca.SX.sym("lam_g", self.ng)
+        g = self.nlp["g"]
+        grad_L = ca.gradient(self.nlp["f"], w) + ca.mtimes(ca.jacobian(g, w).T, lam_g) + lam_w
+        parts = [ca.fmax(ca.DM(self.lbg) - g, g - ca.DM(self.ubg)), ca.fmax(ca.DM(self.lbw) - w, w - ca.DM(self.ubw))]
+        viol = ca.fmax(ca.mmax(ca.vertcat(*parts)), 0)
+        return ca.Function("kkt", [w, p, lam_w, lam_g], [viol, ca.norm_inf(grad_L)],
+                           ["w", "p", "lam_w", "lam_g"], ["primal_violation", "dual_residual"])
 
     def solve(self, p, w0, lam_w0=None, lam_g0=None, warm=False) -> Solution:
         solver = self.warm_solver() if warm else self.solver
@@ -178,22 +276,29 @@ class MultipleShooting:
         tic = time.perf_counter()
         out = solver(**args)
         solve_s = time.perf_counter() - tic
-        stats = solver.stats()
+        return self.solution(out, solver.stats(), solve_s)
+
+    def solution(self, out, stats, solve_s) -> Solution:
+        """A :class:`Solution` from a solver call's outputs and stats."""
         w = np.asarray(out["x"]).ravel()
         gval = np.asarray(out["g"]).ravel()
         viol = float(np.max(np.concatenate([self.lbg - gval, gval - self.ubg, [0.0]])))
         viol = max(viol, float(np.max(np.concatenate([self.lbw - w, w - self.ubw, [0.0]]))))
         states, controls, t_f = self.unpack(w)
-        status = stats.get("return_status", "")
-        if not isinstance(status, str):  # fatrop reports a number
-            status = str(stats.get("unified_return_status", status))
         return Solution(states, controls, t_f, w, np.asarray(out["lam_x"]).ravel(),
-                        np.asarray(out["lam_g"]).ravel(), bool(stats.get("success", False)), status,
-                        int(stats.get("iter_count", 0)), solve_s, float(out["f"]), viol)
+                        np.asarray(out["lam_g"]).ravel(), bool(stats.get("success", False)),
+                        solver_status(stats), int(stats.get("iter_count", 0)), solve_s, float(out["f"]), viol)
+
+
+def solver_status(stats: dict) -> str:
+    """A solver's return status as text (fatrop reports a number)."""
+    status = stats.get("return_status", "")
+    if not isinstance(status, str):
+        status = str(stats.get("unified_return_status", status))
+    return status
 
 
 def _solver_options(solver, user, max_iter, tol):
-    import copy
     opts = copy.deepcopy(SOLVER_DEFAULTS[solver])
     if solver == "ipopt":
         opts["ipopt"].update({"max_iter": max_iter, "tol": tol, "constr_viol_tol": tol})

@@ -13,8 +13,10 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
-from .checks import _number
+from .checks import number as _number
+from .errors import ScenarioError
 from .fields import Wind
 
 INF = math.inf
@@ -44,11 +46,6 @@ class Vehicle:
     def dynamics(self, state, control, current, wind: Wind | None):
         raise NotImplementedError
 
-    def ground_velocity(self, state, control, current, wind: Wind | None):
-        """Ground velocity (dx/dt, dy/dt) [m/s]."""
-        xdot = self.dynamics(state, control, current, wind)
-        return xdot[0], xdot[1]
-
     def report_controls(self, control_rows) -> dict:
         """Controls (rows of model units) -> {result name: list} with results' units."""
         out = {}
@@ -56,13 +53,39 @@ class Vehicle:
             out[name] = [float(row[index]) * factor for row in control_rows]
         return out
 
-    def to_dict(self) -> dict:
-        raise NotImplementedError
-
     def relaxation(self, wind: Wind | None) -> "Relaxation | None":
         """A convex relaxation of the control set, when the vehicle has one (see
         :class:`Relaxation`); ``None`` when its control set is convex already."""
         return None
+
+    @property
+    def accel_limit(self) -> float:
+        """The bound on the thrust norm |a| [m/s^2] (inf: none, or not thrust-driven)."""
+        return INF
+
+    def check_plannable(self, source=None) -> None:
+        """Raise :class:`ScenarioError` when the minimum-time OCP is not defined for
+        this vehicle as configured."""
+
+    def time_guess(self, distance: float, wind: Wind | None) -> float:
+        """A rough transit time [s] over ``distance`` [m], to start the OCP from."""
+        if wind is not None and wind.speed > 0:
+            return 2.0 * math.sqrt(distance / (0.5 * wind.speed))  # half the wind's push, rest to rest
+        return max(distance, 1.0)
+
+    def guess_control(self, wind: Wind | None, heading: float) -> list:
+        """A neutral control for straight-line initial guesses (``heading`` [rad]
+        points from start to goal): the middle of finite bounds, else 0."""
+        lbu, ubu = self.control_bounds(wind)
+        return [0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else 0.0 for lo, hi in zip(lbu, ubu)]
+
+    def guess_variant(self, control, k: int, wind: Wind | None) -> tuple[list, str]:
+        """The k-th start's control of a multi-start and its label (default: unchanged)."""
+        return list(control), ""
+
+    def braking_accel(self, direction, relaxation=None):
+        """The best deceleration [m/s^2] along the unit vector ``direction`` (CasADi)."""
+        raise NotImplementedError(f"{self.kind} has no braking bound")
 
 
 @dataclass(frozen=True)
@@ -76,8 +99,9 @@ class Relaxation:
 
     ``controls`` names the relaxed controls, ``lbu``/``ubu`` box them,
     ``path(w)`` gives g(w) <= 0, ``dynamics(state, w, current)`` the state
-    derivative, and ``to_controls(rows)`` maps relaxed rows back to the vehicle's
-    controls.
+    derivative; ``control_map(w)`` (CasADi) maps a relaxed control back to the
+    vehicle's controls and ``effect_map(u)`` the vehicle's controls to the relaxed
+    one; ``to_controls(rows)`` and ``from_controls(rows)`` apply them to NumPy rows.
     """
     controls: tuple
     lbu: tuple
@@ -85,10 +109,36 @@ class Relaxation:
     center: tuple
     radius: float
     dynamics: object
-    to_controls: object
+    control_map: object
+    effect_map: object
 
     def path(self, w):
         return [(w[0] - self.center[0]) ** 2 + (w[1] - self.center[1]) ** 2 - self.radius ** 2]
+
+    def to_controls(self, rows):
+        """Relaxed rows (n, len(controls)) -> the vehicle's control rows."""
+        return _map_rows(self.control_map, rows, len(self.controls))
+
+    def from_controls(self, rows):
+        """The vehicle's control rows -> relaxed rows."""
+        rows = np.atleast_2d(np.asarray(rows, float))
+        return _map_rows(self.effect_map, rows, rows.shape[1])
+
+
+def _map_rows(fn, rows, n_in):
+    w = ca.SX.sym("w", n_in)
+    mapped = ca.Function("map", [w], [fn(w)])
+    rows = np.atleast_2d(np.asarray(rows, float))
+    return np.asarray(mapped.map(rows.shape[0])(rows.T)).T
+
+
+def _spread_sail(vehicle, control, k, wind):
+    """The k-th multi-start's sail angle, spread over the sail's range."""
+    fractions = (0.15, 0.5, 0.85, 0.3, 0.7)
+    lo, hi = vehicle.control_bounds(wind)
+    control = list(control)
+    control[0] = lo[0] + fractions[k % len(fractions)] * (hi[0] - lo[0])
+    return control
 
 
 def _push_circle(wind: Wind):
@@ -98,11 +148,10 @@ def _push_circle(wind: Wind):
     beta = wind.direction
     center = (0.5 * wind.speed * math.cos(beta), 0.5 * wind.speed * math.sin(beta))
 
-    def sail_angle(push_x, push_y):
-        import numpy as np
-        phi = np.arctan2(push_y - center[1], push_x - center[0])
-        phi = beta + np.remainder(phi - beta + math.pi, 2 * math.pi) - math.pi
-        return 0.5 * (phi + beta)
+    def sail_angle(push_x, push_y):  # CasADi: the polar angle about the centre, within pi of beta
+        phi = ca.atan2(push_y - center[1], push_x - center[0])
+        wrapped = ca.atan2(ca.sin(phi - beta), ca.cos(phi - beta))
+        return 0.5 * (beta + wrapped + beta)
     return center, 0.5 * wind.speed, sail_angle
 
 
@@ -143,8 +192,23 @@ class Motorboat(Vehicle):
         u, v = current
         return ca.vertcat(u + state[2], v + state[3], control[0], control[1])
 
-    def to_dict(self):
-        return {"type": self.kind, "accel_max": self.accel_max}
+    @property
+    def accel_limit(self):
+        return self.accel_max
+
+    def check_plannable(self, source=None):
+        if not math.isfinite(self.accel_max):
+            raise ScenarioError("the minimum-time OCP needs bounded thrust: set vehicle.accel_max",
+                                "vehicle.accel_max", source)
+
+    def time_guess(self, distance, wind):
+        return 2.0 * math.sqrt(distance / self.accel_max) * 1.1  # bang-bang rest to rest, plus margin
+
+    def guess_control(self, wind, heading):
+        return [0.0, 0.0]
+
+    def braking_accel(self, direction, relaxation=None):
+        return self.accel_max if math.isfinite(self.accel_max) else 1e6
 
 
 @dataclass(frozen=True)
@@ -186,9 +250,20 @@ class Sailboat(Vehicle):
                           push * ca.cos(control[0]),
                           push * ca.sin(control[0]) - control[1])
 
-    def to_dict(self):
-        return {"type": self.kind, "drag_max": self.drag_max,
-                "sail_half_range_deg": self.sail_half_range_deg}
+    def guess_control(self, wind, heading):
+        control = super().guess_control(wind, heading)
+        control[1] = 0.0  # no drag
+        return control
+
+    def guess_variant(self, control, k, wind):
+        control = _spread_sail(self, control, k, wind)
+        control[1] = self.drag_max if k % 2 == 0 else 0.0
+        return control, f" sail={math.degrees(control[0]):.0f}deg"
+
+    def braking_accel(self, direction, relaxation=None):
+        # max over the push disk of -w.e is R - c.e; the drag adds D_max along -y
+        c = ca.DM(relaxation.center)
+        return relaxation.radius - ca.dot(c, direction) + self.drag_max * ca.fmax(0, direction[1])
 
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
@@ -199,12 +274,14 @@ class Sailboat(Vehicle):
         def dynamics(state, w, current):
             return ca.vertcat(current[0] + state[2], current[1] + state[3], w[0], w[1] - w[2])
 
-        def to_controls(rows):
-            import numpy as np
-            rows = np.atleast_2d(rows)
-            return np.column_stack([sail_angle(rows[:, 0], rows[:, 1]), rows[:, 2]])
+        def control_map(w):
+            return ca.vertcat(sail_angle(w[0], w[1]), w[2])
+
+        def effect_map(u):
+            push = _wind_terms(wind, u[0])
+            return ca.vertcat(push * ca.cos(u[0]), push * ca.sin(u[0]), u[1])
         return Relaxation(("push_x", "push_y", "drag_y"), (-W, -W, 0.0), (W, W, self.drag_max),
-                          center, radius, dynamics, to_controls)
+                          center, radius, dynamics, control_map, effect_map)
 
 
 @dataclass(frozen=True)
@@ -229,8 +306,9 @@ class KinematicSailboat(Vehicle):
         push = _wind_terms(wind, control[0])
         return ca.vertcat(u + push * ca.cos(control[0]), v + push * ca.sin(control[0]))
 
-    def to_dict(self):
-        return {"type": self.kind, "sail_half_range_deg": self.sail_half_range_deg}
+    def guess_variant(self, control, k, wind):
+        control = _spread_sail(self, control, k, wind)
+        return control, f" sail={math.degrees(control[0]):.0f}deg"
 
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
@@ -241,11 +319,14 @@ class KinematicSailboat(Vehicle):
         def dynamics(state, w, current):
             return ca.vertcat(current[0] + w[0], current[1] + w[1])
 
-        def to_controls(rows):
-            import numpy as np
-            rows = np.atleast_2d(rows)
-            return sail_angle(rows[:, 0], rows[:, 1])[:, None]
-        return Relaxation(("push_x", "push_y"), (-W, -W), (W, W), center, radius, dynamics, to_controls)
+        def control_map(w):
+            return sail_angle(w[0], w[1])
+
+        def effect_map(u):
+            push = _wind_terms(wind, u[0])
+            return ca.vertcat(push * ca.cos(u[0]), push * ca.sin(u[0]))
+        return Relaxation(("push_x", "push_y"), (-W, -W), (W, W), center, radius, dynamics, control_map,
+                          effect_map)
 
 
 @dataclass(frozen=True)
@@ -270,8 +351,11 @@ class HeadingBoat(Vehicle):
         u, v = current
         return ca.vertcat(u + self.speed * ca.cos(control[0]), v + self.speed * ca.sin(control[0]))
 
-    def to_dict(self):
-        return {"type": self.kind, "speed": self.speed}
+    def time_guess(self, distance, wind):
+        return distance / self.speed
+
+    def guess_control(self, wind, heading):
+        return [heading]  # head for the goal
 
     def relaxation(self, wind):
         V = self.speed
@@ -279,11 +363,13 @@ class HeadingBoat(Vehicle):
         def dynamics(state, w, current):
             return ca.vertcat(current[0] + w[0], current[1] + w[1])
 
-        def to_controls(rows):
-            import numpy as np
-            rows = np.atleast_2d(rows)
-            return np.arctan2(rows[:, 1], rows[:, 0])[:, None]
-        return Relaxation(("velocity_x", "velocity_y"), (-V, -V), (V, V), (0.0, 0.0), V, dynamics, to_controls)
+        def control_map(w):
+            return ca.atan2(w[1], w[0])
+
+        def effect_map(u):
+            return ca.vertcat(V * ca.cos(u[0]), V * ca.sin(u[0]))
+        return Relaxation(("velocity_x", "velocity_y"), (-V, -V), (V, V), (0.0, 0.0), V, dynamics, control_map,
+                          effect_map)
 
 
 VEHICLE_TYPES = {cls.kind: cls for cls in (Motorboat, Sailboat, KinematicSailboat, HeadingBoat)}

@@ -46,8 +46,8 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, default=30)
     args = ap.parse_args(argv)
     from apf_ocp.bench import bench_ocp, scaling
-    from apf_ocp.report import problem_path
-    from apf_ocp.scenario import load_scenario
+    from apf_ocp.resources import problem_path
+    from apf_ocp.scenario_file import load_scenario
 
     repeats = 3 if args.quick else 7
     path = problem_path("thesis/sailboat_table_3_1.toml")

@@ -6,8 +6,8 @@ import time
 
 import apf_ocp  # noqa: F401  (imports apart, as for rockit)
 from apf_ocp.ocp import build_ocp, solve_problem
-from apf_ocp.report import problem_path
-from apf_ocp.scenario import load_scenario
+from apf_ocp.resources import problem_path
+from apf_ocp.scenario_file import load_scenario
 
 nodes = int(sys.argv[1]) if len(sys.argv) > 1 else 30
 tic = time.perf_counter()

@@ -226,7 +226,7 @@ def test_horizon_beyond_the_minimum_time_plans_to_the_goal_at_rest():
     rh = SoundRH(sc)
     x0 = initial_state(sc)
     np.testing.assert_array_equal(x0, [80.0, 0.0, 0.0, 0.0])
-    sol = rh.nlp.solve(rh.parameters(x0), rh.initial_guess(x0, None))
+    sol = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
     assert sol.success, sol.return_status
     assert sol.states.shape == (81, 4) and sol.controls.shape == (80, 2)
     np.testing.assert_allclose(sol.states[0], x0, atol=1e-9)

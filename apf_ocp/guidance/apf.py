@@ -16,12 +16,16 @@ Each APF step of length dt [s]:
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import asdict
 
 import casadi as ca
 import numpy as np
 
-from ..model import Model
-from ..vehicles import Motorboat, Sailboat
+from ..errors import ScenarioError
+from ..model import Model, compile_model
+from ..simulate import Law, run_law
+from ..vehicles import Sailboat
 
 
 def apf_delta_v(model: Model, x, grad):
@@ -42,7 +46,7 @@ def apf_delta_v(model: Model, x, grad):
     updated = ca.logic_or(ca.logic_or(angle > apf.threshold_deg, ng == 0), apf.threshold_deg == 0)
     dv = ca.if_else(updated, dv, ca.DM.zeros(2))
     saturated = ca.SX(0)
-    accel_max = getattr(sc.vehicle, "accel_max", math.inf)
+    accel_max = sc.vehicle.accel_limit
     if apf.saturate and math.isfinite(accel_max):
         limit = accel_max * apf.dt
         ndv = ca.norm_2(dv)
@@ -58,8 +62,8 @@ def _apf_delta_v_function(model: Model) -> ca.Function:
     return ca.Function("apf_delta_v", [x], [dv, updated, saturated], ["x"], ["dv", "updated", "saturated"])
 
 
-class APFGuidance:
-    """``law(t, x) -> u`` for the baseline APF (see the module docstring).
+class APFGuidance(Law):
+    """``law(t, x) -> u`` for the baseline APF (see the module docstring), held for apf.dt.
 
     Counters: ``steps``, ``threshold_holds`` (no update), ``saturated`` (delta-v
     clipped), ``sail_solved`` / ``sail_fallback`` (sailboat root solve outcomes).
@@ -70,10 +74,9 @@ class APFGuidance:
     def __init__(self, model: Model):
         self.model = model
         self.scenario = model.scenario
-        self.dt = self.scenario.apf.dt
+        self.dt = self.hold = self.scenario.apf.dt
         vehicle = self.scenario.vehicle
-        if not isinstance(vehicle, (Motorboat, Sailboat)):
-            from ..errors import ScenarioError
+        if not vehicle.has_velocity_state:
             raise ScenarioError(f"the APF law needs a vehicle with a velocity state (motorboat or sailboat), "
                                 f"not {vehicle.kind}", "vehicle.type", self.scenario.source)
         self.delta_v = _apf_delta_v_function(model)
@@ -85,10 +88,10 @@ class APFGuidance:
         self._reversals = []  # step numbers of delta-v reversals
         self._previous_dv = None
         self._oscillating = False
+        self._escape_left = 0  # steps of escape perturbation still to apply
         self.goal = np.asarray(self.scenario.goal, float)
-        self.limit = (self.scenario.vehicle.accel_max * self.dt
-                      if apf.saturate and math.isfinite(getattr(self.scenario.vehicle, "accel_max", math.inf))
-                      else math.inf)
+        accel_max = vehicle.accel_limit
+        self.limit = accel_max * self.dt if apf.saturate and math.isfinite(accel_max) else math.inf
         self.grad = model.grad_phi
         self.believed_current = model.planner_current
         if self.sail is not None:
@@ -117,7 +120,7 @@ class APFGuidance:
         self._oscillating = oscillating
         if (stalled or oscillating) and far:
             self._escape_left = apf.stall_window  # an escape lasts one window
-        self._escape_left = max(0, getattr(self, "_escape_left", 0) - 1)
+        self._escape_left = max(0, self._escape_left - 1)
         return self._escape_left > 0 and far
 
     def __call__(self, t, x):
@@ -266,37 +269,12 @@ def _wrap_into(angle, lo, hi):
     return min(max(angle, lo), hi)
 
 
-def run_apf(scenario, **options):
-    """Solve ``scenario`` with the baseline APF; returns a :class:`~apf_ocp.results.Result`."""
-    import time
-    from ..model import compile_model
-    from ..simulate import build_result, simulate
-
-    progress = options.pop("progress", None)
+def run_apf(scenario, progress=None, **options):
+    """``solve(scenario, "apf")``: the baseline APF in closed loop; a :class:`~apf_ocp.results.Result`."""
     if options:
-        from ..errors import ScenarioError
         raise ScenarioError(f"unknown option(s) for method apf: {', '.join(sorted(options))}", source="<python>")
     tic = time.perf_counter()
     model = compile_model(scenario)
     law = APFGuidance(model)
-    build_s = time.perf_counter() - tic
-    tic = time.perf_counter()
-    roll = simulate(model, law, scenario.apf.dt, progress=progress)
-    solve_s = time.perf_counter() - tic
-    n = len(roll.controls)
-    control_t = [k * scenario.apf.dt for k in range(n)] + [float(roll.t[-1])]
-    extra = {}
-    if roll.commanded_positions is not None:
-        extra["commanded_positions"] = {"x": roll.commanded_positions[:, 0].tolist(),
-                                        "y": roll.commanded_positions[:, 1].tolist()}
-    settings = {"apf": _apf_settings(scenario)}
-    return build_result("apf", model, roll.t, roll.states, roll.controls, control_t, build_s=build_s,
-                        solve_s=solve_s, step_times=roll.step_times, iterations=law.iterations,
-                        ended=roll.ended, counters=law.counters, settings=settings, extra=extra)
-
-
-def _apf_settings(scenario) -> dict:
-    from dataclasses import asdict
-    d = asdict(scenario.apf)
-    d["knowledge_scale"] = scenario.apf.knowledge_scale
-    return d
+    settings = {"apf": {**asdict(scenario.apf), "knowledge_scale": scenario.apf.knowledge_scale}}
+    return run_law("apf", model, law, time.perf_counter() - tic, progress, settings)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..model import Model, compile_model
+from ..simulate import Law, run_law
 from ..vehicles import Motorboat
 
 
@@ -59,21 +60,22 @@ def continuous_control_function(model: Model, kd: float, accel_max: float = math
     return ca.Function("continuous_control", [x], [a, 0.5 * ca.dot(e, e)], ["x"], ["accel", "phi_v"])
 
 
-class ContinuousGuidance:
-    """``law(t, x) -> u`` for Eq. 3.13; records phi_v at every update (``phi_v``)."""
+class ContinuousGuidance(Law):
+    """``law(t, x) -> u`` for Eq. 3.13, held for continuous.dt; records phi_v at
+    every update (``phi_v``)."""
 
     def __init__(self, scenario):
         if not isinstance(scenario.vehicle, Motorboat):
             raise ScenarioError("continuous control needs a fully actuated vehicle (motorboat), not "
                                 f"{scenario.vehicle.kind}", "vehicle.type", scenario.source)
         cont = scenario.continuous
+        self.hold = cont.dt
         self.model = control_model(scenario)
         limit = scenario.vehicle.accel_max if cont.saturate else math.inf
         self.fn = continuous_control_function(self.model, cont.kd, limit)
         self.phi_v = []
         self.counters = {"steps": 0, "saturated": 0}
         self.limit = limit
-        self.iterations = 0
 
     def __call__(self, t, x):
         a, phi_v = self.fn(x)
@@ -84,24 +86,17 @@ class ContinuousGuidance:
             self.counters["saturated"] += 1
         return a
 
+    def extras(self, n_controls):
+        return {"phi_v": self.phi_v[:n_controls]}
+
 
 def run_continuous(scenario, progress=None, **options):
     """``solve(scenario, "continuous")``."""
-    from ..simulate import build_result, simulate
     if options:
         raise ScenarioError(f"unknown option(s) for method continuous: {', '.join(sorted(options))}",
                             source="<python>")
     tic = time.perf_counter()
     plant = compile_model(scenario)
     law = ContinuousGuidance(scenario)
-    build_s = time.perf_counter() - tic
-    dt = scenario.continuous.dt
-    tic = time.perf_counter()
-    roll = simulate(plant, law, dt, progress=progress)
-    solve_s = time.perf_counter() - tic
-    n = len(roll.controls)
-    control_t = [k * dt for k in range(n)] + [float(roll.t[-1])]
-    return build_result("continuous", plant, roll.t, roll.states, roll.controls, control_t, build_s=build_s,
-                        solve_s=solve_s, step_times=roll.step_times, ended=roll.ended, counters=law.counters,
-                        settings={"continuous": asdict(scenario.continuous)},
-                        extra={"phi_v": law.phi_v[:n]})
+    return run_law("continuous", plant, law, time.perf_counter() - tic, progress,
+                   {"continuous": asdict(scenario.continuous)})

@@ -1,18 +1,23 @@
 """The RH-APF hybrid (Chapter 4): a warm-started receding-horizon NLP with an
-APF-shaped cost-to-go, and the APF as fallback.
+APF-shaped cost-to-go, and the APF as fallback, as one control law.
 
-Every step of length delta:
+Every ``hybrid.step`` (delta) seconds the law replans:
 
-1. the NLP (built once, :class:`~apf_ocp.transcription.MultipleShooting`) is
-   solved from the measured state, warm-started from the previous plan shifted
-   by delta (the first time, from the APF's rollout);
-2. its first delta seconds of control are applied to the plant;
-3. if it failed, ran out of iterations or of its time budget, the APF law
-   steers for that step instead (``counters['fallback_steps']`` in the result).
+1. one call of the RH update, a single CasADi Function (:class:`RHUpdate`):
+   from the measured state it forms the NLP's parameters, shifts the previous
+   plan's primal values and both multipliers by delta (the first time, and after
+   a failure, it starts from the APF's rollout), solves the NLP (built once with
+   :class:`~apf_ocp.transcription.MultipleShooting`), returns the first delta
+   seconds of control and a success flag from its own KKT check;
+2. those controls are what the law returns while the plan lasts;
+3. if the update failed, ran out of iterations or of its time budget, the APF
+   law steers until the next replan (``counters['fallback_steps']``).
+
+:func:`~apf_ocp.simulate.simulate` steps the plant; the law never does.
 
 "sound" formulation (fixed horizon h, thrust bounded as acceleration):
 
-    min  h + phi_a(r(t+h)) + rho/2 |r'(t+h) - v_des(r(t+h))|^2        (Eq. 4.1 + velocity)
+    min  phi_a(r(t+h)) + rho/2 |r'(t+h) - v_des(r(t+h))|^2        (Eq. 4.1 + velocity)
 
 v_des is the APF's direction -grad phi/|grad phi| at the speed
 min(K |grad phi|, sqrt(2 eta a_brake d)): what the vehicle can still brake from
@@ -22,6 +27,7 @@ drag: a reachability bound of the local dynamics, as Chapter 5 proposes).  As h
 -> 0 the NLP's first control minimises phi_a along the current velocity: steepest
 descent, the saturated APF.  As h grows to the time-to-go, the cost-to-go
 vanishes at the goal at rest, and the NLP's optimum is the minimum-time OCP's.
+With the horizon fixed, T is a constant of the NLP, not a variable.
 
 "thesis" formulation (Listing B.8, motorboat): free final time tf in [0, 30],
 delta-v per step bounded by ``thesis_dv_max`` with the step length tf/N free,
@@ -31,52 +37,96 @@ thesis's saturated motorboat beats the physical minimum time.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict
 
 import casadi as ca
 import numpy as np
 
+from ..discretization import parabolic_part, parabolic_stream_step, step_function
 from ..errors import ScenarioError
-from ..model import compile_model, step_function
+from ..initial_guess import apf_plan_guess
+from ..model import compile_model
+from ..simulate import Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Motorboat, Sailboat
 from .apf import APFGuidance
 
-
-def _braking_accel(scenario, model, r, rdot, goal, relaxation):
-    """a_brake: the vehicle's best deceleration along the goal direction e, net of
-    the current's own acceleration along the path q = J_U r' (crossing a shear
-    the ground velocity changes by itself): thrust spent cancelling q's part
-    across e is lost, q's part along -e helps.  a_eff = sqrt(a^2 - |q_perp|^2) - q.e."""
-    v = scenario.vehicle
-    e = (goal - r) / ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
-    q = ca.mtimes(ca.jacobian(model.planner_current(r), r), rdot)
-    q_perp = q - ca.dot(q, e) * e
-    if isinstance(v, Motorboat):
-        a = v.accel_max if math.isfinite(v.accel_max) else 1e6
-    else:
-        c = ca.DM(relaxation.center)
-        # max over the push disk of -w.e is R - c.e; the drag adds D_max along -y
-        a = relaxation.radius - ca.dot(c, e) + v.drag_max * ca.fmax(0, e[1])
-    a_eff = ca.sqrt(ca.fmax(a ** 2 - ca.sumsqr(q_perp), 0) + 1e-12) - ca.dot(q, e)
-    return ca.fmax(a_eff, 0.25 * a)
+#: the RH update's own success test: primal violation and |grad L|_inf at the returned point
+KKT_PRIMAL_TOL = 1e-5
+KKT_DUAL_TOL = 1e-3
 
 
 def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
-    """v_des(r, r'): the APF direction at a speed the vehicle can brake from (SX)."""
+    """v_des(r, r'): the APF direction at a speed the vehicle can brake from (SX).
+
+    a_brake is the vehicle's best deceleration along the goal direction e, net of
+    the current's own acceleration along the path q = J_U r' (crossing a shear the
+    ground velocity changes by itself): a_eff = sqrt(a^2 - |q_perp|^2) - q.e."""
     hyb = scenario.hybrid
     grad = model.grad_phi_goal(r, goal)
     ng = ca.sqrt(ca.sumsqr(grad) + 1e-12)
     d = ca.sqrt(ca.sumsqr(r - goal) + 1e-4)
-    a = _braking_accel(scenario, model, r, rdot, goal, relaxation)
-    speed = ca.fmin(hyb.gain * ng, ca.sqrt(2 * hyb.brake_margin * ca.fmax(a, 1e-3) * d))
+    e = (goal - r) / ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
+    q = ca.mtimes(ca.jacobian(model.planner_current(r), r), rdot)
+    q_perp = q - ca.dot(q, e) * e
+    a = scenario.vehicle.braking_accel(e, relaxation)
+    a_eff = ca.fmax(ca.sqrt(ca.fmax(a ** 2 - ca.sumsqr(q_perp), 0) + 1e-12) - ca.dot(q, e), 0.25 * a)
+    speed = ca.fmin(hyb.gain * ng, ca.sqrt(2 * hyb.brake_margin * ca.fmax(a_eff, 1e-3) * d))
     return -grad / ng * speed
 
 
-class SoundRH:
-    """The fixed-horizon NLP of the sound formulation (built once)."""
+class RHUpdate:
+    """One receding-horizon update as one CasADi Function, ``self.function``:
+
+    ``(x, w, lam_w, lam_g, warm) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
+
+    x the measured state; w, lam_w, lam_g the previous plan and its multipliers
+    (shifted inside when ``warm`` = 1, taken as given when 0); u (nu x applied)
+    the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
+    passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
+    |grad L|_inf <= KKT_DUAL_TOL).  No NumPy runs inside it, so it can be
+    code-generated with solvers that support it.
+    """
+
+    def parameters(self, x):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def first_guess(self, x) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def solver_stats(self, warm: int) -> dict:
+        """The NLP solver's stats from the last call of ``function`` with that ``warm``."""
+        try:
+            return self.branches[int(warm)].stats()
+        except RuntimeError:  # not evaluated yet
+            return {}
+
+    def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, warm_solve, cold_solve):
+        """Wrap cold and warm solves (each (x, w, lam_w, lam_g) -> outputs) in one switch Function."""
+        kkt = self.nlp.kkt_function()
+        branches = []
+        for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
+            sol = solve()
+            w, lw, lg = sol["x"], sol["lam_x"], sol["lam_g"]
+            viol, dual = kkt(w, p, lw, lg)
+            finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
+            ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
+            u, dt = applied_u(w), applied_dt(w)
+            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in],
+                                        [u, dt, w, lw, lg, ok, viol, dual]))
+        self.branches = branches  # their stats() hold the last solve's (iterations, status)
+        switch = ca.Function.conditional("rh_switch", [branches[0]], branches[1])
+        xs, ws = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.nlp.nw)
+        lws, lgs, warm = ca.MX.sym("lam_w", self.nlp.nw), ca.MX.sym("lam_g", self.nlp.ng), ca.MX.sym("warm")
+        outs = switch(warm, xs, ws, lws, lgs)
+        names = ["u", "dt", "w_opt", "lam_w_opt", "lam_g_opt", "ok", "primal_violation", "dual_residual"]
+        return ca.Function("rh_update", [xs, ws, lws, lgs, warm], outs,
+                           ["x", "w", "lam_w", "lam_g", "warm"], names)
+
+
+class SoundRH(RHUpdate):
+    """The fixed-horizon NLP of the sound formulation and its update Function (built once)."""
 
     def __init__(self, scenario):
         tic = time.perf_counter()
@@ -84,13 +134,13 @@ class SoundRH:
         self.scenario = scenario
         self.planner = compile_model(scenario, knowledge_scale=hyb.knowledge_scale)
         vehicle = scenario.vehicle
-        if not isinstance(vehicle, (Motorboat, Sailboat)):
+        if not vehicle.has_velocity_state:
             raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
         self.relaxation = vehicle.relaxation(scenario.wind)
         if isinstance(vehicle, Sailboat) and self.relaxation is None:
             raise ScenarioError("the hybrid plans the sailboat over its whole push circle: it needs wind and "
                                 "vehicle.sail_half_range_deg = 90", "vehicle.sail_half_range_deg", scenario.source)
-        nx = len(vehicle.states)
+        self.nx = nx = len(vehicle.states)
         x, planner = ca.SX.sym("x", nx), self.planner
         if self.relaxation is not None:  # plan over the convexified sail set, map back
             nu = len(self.relaxation.controls)
@@ -103,208 +153,82 @@ class SoundRH:
             dyn = planner.planner_dynamics
             lbu, ubu = vehicle.control_bounds(scenario.wind)
             path = vehicle.path_constraints
-        self.nu = nu
         step = step_function(dyn, 2, "rh_step")
 
-        def ctg(xN, p):
-            r = xN[:2]
-            g = p[nx:nx + 2]
+        def cost_to_go(xN, p):
+            r, g = xN[:2], p[nx:nx + 2]
             v = xN[2:4] + planner.planner_current(r)
             v_des = desired_velocity(scenario, planner, r, v, g, self.relaxation)
             return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
 
-        # No bank bounds: the plant has no banks either, and a measured state beyond
-        # one would make every later plan infeasible.
-        opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
-
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
 
+        # No bank bounds: a measured state beyond one would make every later plan infeasible.
+        opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path,
-                                    terminal="free", terminal_cost=ctg, fixed_time=hyb.horizon,
+                                    terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
-        self.step_fn = step
+        self.guess_law = APFGuidance(self.planner)
+        self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
-
-    warm_duals = True  # warm-start with the previous plan's multipliers, shifted
 
     def parameters(self, x):
+        """p = [x, goal at rest] (NumPy; the update Function forms the same inside)."""
         return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2)])
 
-    def initial_guess(self, x, previous):
-        hyb = self.scenario.hybrid
+    def first_guess(self, x) -> np.ndarray:
+        """The APF's rollout in the planner's model over the horizon."""
+        return apf_plan_guess(self.guess_law, self.planner, self.nlp, x, self.scenario.hybrid.dt, self.relaxation)
+
+    def _build_function(self) -> ca.Function:
+        nlp, hyb, nx = self.nlp, self.scenario.hybrid, self.nx
         n = hyb.applied
-        if previous is not None:  # shift the previous plan by one step, repeat its last control
-            states = np.vstack([previous.states[n:], np.repeat(previous.states[-1:], n, axis=0)])
-            controls = np.vstack([previous.controls[n:], np.repeat(previous.controls[-1:], n, axis=0)])
-            states[0] = x
-            return self.nlp.pack(states, controls, hyb.horizon)
-        # the first time: the APF rollout in the planner's model
-        if getattr(self, "_guess_law", None) is None:
-            self._guess_law = APFGuidance(self.planner)
-        law = self._guess_law
-        xs, us = [np.asarray(x, float)], []
-        for k in range(hyb.nodes):
-            u = law(k * hyb.dt, xs[-1])
-            us.append(u)
-            xs.append(np.asarray(self.planner.planner_step(xs[-1], u, hyb.dt)).ravel())
-        us = np.array(us)
-        if self.relaxation is not None:  # the APF's sail angles as pushes
-            W, beta = self.scenario.wind.speed, self.scenario.wind.direction
-            push = W * np.cos(us[:, 0] - beta)[:, None] * np.c_[np.cos(us[:, 0]), np.sin(us[:, 0])]
-            us = np.c_[push, us[:, 1]]
-        else:
-            lo, hi = self.nlp.lbw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop], \
-                self.nlp.ubw[self.nlp._u_index[0].start:self.nlp._u_index[0].stop]
-            us = np.clip(us, lo, hi)
-        return self.nlp.pack(np.array(xs), us, hyb.horizon)
+        x, w_in = ca.MX.sym("x", nx), ca.MX.sym("w", nlp.nw)
+        lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
+        goal = ca.DM(list(self.scenario.goal) + [0.0] * (nx - 2))
+        p = ca.vertcat(x, goal)
+        bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+        w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n)
 
-    def applied_segment(self, sol):
-        n = self.scenario.hybrid.applied
-        return self.to_controls(sol.controls[:n]), np.full(n, self.scenario.hybrid.dt)
+        def cold():
+            return nlp.solver(x0=nlp.with_initial_state(w_in, x), **bounds)
 
-    def shift_duals(self, lam):
-        """Multipliers of the previous plan, shifted by one step like its primal values."""
-        nlp, n = self.nlp, self.scenario.hybrid.applied
-        stage = len(nlp._u_index[0]) + nlp.nz
-        lam = np.asarray(lam).copy()
-        body = lam[:len(lam) - nlp.nz]
-        shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
-        return np.concatenate([shifted, lam[len(lam) - nlp.nz:]])
+        def warm():
+            return nlp.warm_solver()(x0=nlp.with_initial_state(w_shift, x), lam_x0=lw_shift, lam_g0=lg_shift,
+                                     **bounds)
 
-    def shift_duals_g(self, lam):
-        nlp, n = self.nlp, self.scenario.hybrid.applied
-        lam = np.asarray(lam).copy()
-        nx = nlp.nx
-        stage = (len(lam) - nx) // nlp.N
-        body = lam[nx:]
-        shifted = np.concatenate([body[n * stage:], np.tile(body[-stage:], n)])
-        return np.concatenate([lam[:nx], shifted])
+        def applied_u(w):
+            cols = [w[nlp.u_slice(k)] for k in range(n)]
+            if self.relaxation is not None:
+                cols = [self.relaxation.control_map(c) for c in cols]
+            return ca.horzcat(*cols)
 
-    def to_controls(self, rows):
-        return self.relaxation.to_controls(rows) if self.relaxation is not None else np.asarray(rows)
+        def applied_dt(w):
+            return ca.DM.ones(n) * hyb.dt
+
+        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, warm, cold)
 
 
-class HybridGuidance:
-    """Runs the RH-APF loop (see the module docstring); ``run`` returns a Result."""
-
-    def __init__(self, scenario):
-        self.scenario = scenario
-        hyb = scenario.hybrid
-        tic = time.perf_counter()
-        if not isinstance(scenario.vehicle, (Motorboat, Sailboat)):
-            raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
-        self.plant = compile_model(scenario)
-        self.apf = APFGuidance(self.plant)
-        if hyb.formulation == "thesis":
-            if not isinstance(scenario.vehicle, Motorboat):
-                raise ScenarioError('the "thesis" formulation is Listing B.8\'s motorboat', "hybrid.formulation",
-                                    scenario.source)
-            self.rh = ThesisRH(scenario)
-        else:
-            self.rh = SoundRH(scenario)
-        self.build_s = time.perf_counter() - tic
-        self.counters = {"updates": 0, "fallbacks": 0, "nlp_failures": 0, "over_budget": 0}
-        self.update_times = []
-        self.iterations = 0
-        self._previous = None
-
-    # -- one update
-    def plan(self, x):
-        """Solve the RH NLP from state x; returns (controls, step lengths) to apply, or None."""
-        rh = self.rh
-        tic = time.perf_counter()  # the whole update: intermediate goal, guess and solve
-        p = rh.parameters(x)
-        w0 = rh.initial_guess(x, self._previous)
-        try:
-            prev = self._previous
-            if prev is not None and getattr(rh, "warm_duals", False):
-                sol = rh.nlp.solve(p, w0, rh.shift_duals(prev.lam_w), rh.shift_duals_g(prev.lam_g), warm=True)
-            else:
-                sol = rh.nlp.solve(p, w0)
-        except RuntimeError:
-            sol = None
-        elapsed = time.perf_counter() - tic
-        self.update_times.append(elapsed)
-        self.counters["updates"] += 1
-        if sol is None or not sol.success or not np.all(np.isfinite(sol.w)):
-            self.counters["nlp_failures"] += 1
-            self._previous = None
-            return None
-        if elapsed > self.scenario.hybrid.time_budget_s:
-            self.counters["over_budget"] += 1
-            self._previous = None
-            return None
-        self.iterations += sol.iterations
-        self._previous = sol
-        return rh.applied_segment(sol)
-
-    def run(self, progress=None):
-        from ..simulate import _crossed, _end_on_line, initial_state
-        sc, hyb, mission = self.scenario, self.scenario.hybrid, self.scenario.mission
-        x = initial_state(sc)
-        goal = np.asarray(sc.goal, float)
-        ts, xs, us = [0.0], [x], []
-        ended, t = "t_max", 0.0
-        tic = time.perf_counter()
-        while t < mission.t_max - 1e-9:
-            seg = self.plan(x)
-            if seg is None:  # APF fallback for this step
-                self.counters["fallbacks"] += 1
-                n = max(1, int(round(hyb.step / sc.apf.dt)))  # APF steps lasting one hybrid step
-                seg_u, seg_dt = [], []
-                xx = x
-                for k in range(n):
-                    u = self.apf(t + k * sc.apf.dt, xx)
-                    seg_u.append(u)
-                    seg_dt.append(sc.apf.dt)
-                    xx = np.asarray(self.plant.step(xx, u, sc.apf.dt)).ravel()
-                seg = (np.array(seg_u), np.array(seg_dt))
-            done = False
-            for u, dt in zip(*seg):
-                if t >= mission.t_max - 1e-9:
-                    done = True
-                    break
-                x_next = np.asarray(self.plant.step(x, u, dt)).ravel()
-                if not np.all(np.isfinite(x_next)):
-                    ended, done = "non_finite", True
-                    break
-                us.append(np.asarray(u, float))
-                t += dt
-                ts.append(t)
-                xs.append(x_next)
-                x = x_next
-                if mission.finish == "line" and _crossed(mission, sc.start[1], sc.goal[1], x[1]):
-                    _end_on_line(self.plant, ts, xs, u, sc.goal[1])
-                    ended, done = "finish_line", True
-                    break
-                speed = float(np.linalg.norm(np.asarray(self.plant.ground_velocity(x, u)).ravel()))
-                if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
-                    ended, done = "goal", True
-                    break
-            if progress is not None and self.counters["updates"] % 20 == 0:
-                progress(t, mission.t_max)
-            if done:
-                break
-        solve_s = time.perf_counter() - tic
-        return np.array(ts), np.array(xs), np.array(us), ended, solve_s
-
-
-class ThesisRH:
+class ThesisRH(RHUpdate):
     """Listing B.8's NLP: free tf, delta-v per step bounded, terminal constraint at
-    the APF's intermediate state (the APF rollout in a current-free planner)."""
+    the APF's intermediate state (the APF rolled out, inside the update Function,
+    in a current-free planner); cold-started every update, as the Listing."""
 
     def __init__(self, scenario):
-        from ..ocp import parabolic_part, parabolic_stream_step
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.scenario = scenario
-        self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
+        if not isinstance(scenario.vehicle, Motorboat):
+            raise ScenarioError('the "thesis" formulation is Listing B.8\'s motorboat', "hybrid.formulation",
+                                scenario.source)
         stream = parabolic_part(scenario.current)
         if stream is None:
             raise ScenarioError('the "thesis" formulation (Listing B.8) needs a parabolic stream',
                                 "hybrid.formulation", scenario.source)
+        self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
+        self.nx = 4
         h, vrm = stream.width, hyb.knowledge_scale * stream.u_max
         x, dv, dT = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT")
         x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM
@@ -313,54 +237,124 @@ class ThesisRH:
         self.N = hyb.nodes
         self.nlp = MultipleShooting(step, 4, 2, self.N, lbu=[-m, -m], ubu=[m, m], t_min=1e-6, t_max=30.0,
                                     terminal="fixed", solver=hyb.solver, max_iter=hyb.max_iter, tol=1e-6)
+        self.rollout = self._rollout_function()
+        self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
-        self._goal_state = None
 
-    def _apf_rollout(self, x):
-        """Listing B.8's APF(): K = 100, dv_max = thesis_dv_max, no current, H steps."""
+    def _rollout_function(self) -> ca.Function:
+        """x -> states (4 x N+1): Listing B.8's APF(), K = apf.gain, |dv| <= thesis_dv_max, no current."""
         sc, hyb = self.scenario, self.scenario.hybrid
-        apf = sc.apf
-        xs = [np.asarray(x, float)]
+        x0 = ca.SX.sym("x", 4)
+        xs = [x0]
         for _ in range(self.N):
             xk = xs[-1]
-            g = np.asarray(self.apf_planner.grad_phi(xk[:2])).ravel()
-            dv = -apf.gain * g - xk[2:4]
-            n = np.linalg.norm(dv)
-            if n > hyb.thesis_dv_max:
-                dv = dv * hyb.thesis_dv_max / n
-            xs.append(np.asarray(self.apf_planner.planner_step(xk, dv / apf.dt, apf.dt)).ravel())
-        return np.array(xs)
+            dv = -sc.apf.gain * self.apf_planner.grad_phi(xk[:2]) - xk[2:4]
+            n = ca.norm_2(dv)
+            dv = ca.if_else(n > hyb.thesis_dv_max, dv * hyb.thesis_dv_max / n, dv)
+            xs.append(self.apf_planner.planner_step(xk, dv / sc.apf.dt, sc.apf.dt))
+        return ca.Function("listing_b8_apf", [x0], [ca.horzcat(*xs)], ["x"], ["states"])
 
     def parameters(self, x):
-        roll = self._apf_rollout(x)
-        self._roll = roll
-        return np.concatenate([x, roll[-1]])
+        return np.concatenate([x, np.asarray(self.rollout(x))[:, -1]])
 
-    def initial_guess(self, x, previous):
-        roll = self._roll
+    def first_guess(self, x) -> np.ndarray:
+        return np.zeros(self.nlp.nw)  # the update rolls out its own guess
+
+    def _build_function(self) -> ca.Function:
+        nlp, hyb = self.nlp, self.scenario.hybrid
+        n = hyb.applied
+        x, w_in = ca.MX.sym("x", 4), ca.MX.sym("w", nlp.nw)
+        lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
+        roll = self.rollout(x)
+        p = ca.vertcat(x, roll[:, -1])
+        w0 = []  # the rollout as the guess: its states, its delta-v per step, T = N apf.dt
         T = self.N * self.scenario.apf.dt
-        controls = np.diff(roll[:, 2:4], axis=0)
-        return self.nlp.pack(roll, controls, T)
+        for k in range(self.N + 1):
+            w0 += [roll[:, k], T]
+            if k < self.N:
+                w0.append(roll[2:4, k + 1] - roll[2:4, k])
+        w0 = ca.vertcat(*w0)
+        bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
 
-    def applied_segment(self, sol):
-        n = self.scenario.hybrid.applied
-        dT = sol.t_f / self.N
-        dv = sol.controls[:n]
-        return dv / dT, np.full(len(dv), dT)  # thrust = delta-v / step length, as Listing B.8 applies it
+        def cold():
+            return nlp.solver(x0=w0, **bounds)
+
+        def applied_u(w):  # thrust = delta-v / step length, as Listing B.8 applies it
+            dT = w[nlp.x_slice(0).stop] / self.N
+            return ca.horzcat(*[w[nlp.u_slice(k)] / dT for k in range(n)])
+
+        def applied_dt(w):
+            return ca.DM.ones(n) * (w[nlp.x_slice(0).stop] / self.N)
+
+        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, cold, cold)
 
 
+class HybridGuidance(Law):
+    """The RH-APF hybrid as a law ``law(t, x) -> u`` (see the module docstring): it
+    keeps the current plan's controls and replans when they run out."""
+
+    stops_at_goal = True
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        tic = time.perf_counter()
+        if not scenario.vehicle.has_velocity_state:
+            raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
+        self.plant = compile_model(scenario)
+        self.apf = APFGuidance(self.plant)
+        self.rh = ThesisRH(scenario) if scenario.hybrid.formulation == "thesis" else SoundRH(scenario)
+        self.build_s = time.perf_counter() - tic
+        self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0}
+        self.compute_times = []
+        self.iterations = 0
+        self._previous = None  # (w, lam_w, lam_g) of the last successful plan
+        self._plan = []        # controls still to apply: (u, hold), or None for an APF step
+
+    def update(self, x):
+        """Replan from state x: one call of the RH update Function (plus, when
+        there is no previous plan, the APF guess); the plan's controls, or APF
+        steps lasting one hybrid step when the update failed."""
+        rh, hyb = self.rh, self.scenario.hybrid
+        tic = time.perf_counter()  # the whole update: guess and solve
+        if self._previous is None:
+            args, warm = (rh.first_guess(x), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
+        else:
+            args, warm = self._previous, 1
+        try:
+            u, dt, w, lam_w, lam_g, ok, _, _ = rh.function(x, *args, warm)
+            ok = bool(int(ok))
+        except RuntimeError:
+            ok = False
+        elapsed = time.perf_counter() - tic
+        self.compute_times.append(elapsed)
+        self.counters["updates"] += 1
+        if not ok:
+            self.counters["nlp_failures"] += 1
+        elif elapsed > hyb.time_budget_s:
+            self.counters["over_budget"] += 1
+            ok = False
+        if not ok:
+            self._previous = None
+            self.counters["fallback_steps"] += 1
+            return [None] * max(1, int(round(hyb.step / self.scenario.apf.dt)))
+        self.iterations += int(rh.solver_stats(warm).get("iter_count", 0))
+        self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
+        return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+
+    def __call__(self, t, x):
+        if not self._plan:
+            self._plan = self.update(x)
+        item = self._plan.pop(0)
+        if item is None:  # APF fallback, on the measured state
+            self.hold = self.apf.hold
+            return self.apf(t, x)
+        u, self.hold = item
+        return np.asarray(u, float)
 
 
 def run_hybrid(scenario, progress=None, **options):
     """``solve(scenario, "hybrid")``."""
-    from ..simulate import build_result
     if options:
         raise ScenarioError(f"unknown option(s) for method hybrid: {', '.join(sorted(options))}", source="<python>")
     law = HybridGuidance(scenario)
-    t, states, controls, ended, solve_s = law.run(progress)
-    control_t = list(t)
-    counters = dict(law.counters)
-    counters["fallback_steps"] = counters.pop("fallbacks")
-    return build_result("hybrid", law.plant, t, states, controls, control_t, build_s=law.build_s,
-                        solve_s=solve_s, step_times=law.update_times, iterations=law.iterations, ended=ended,
-                        counters=counters, settings={"hybrid": asdict(scenario.hybrid)})
+    return run_law("hybrid", law.plant, law, law.build_s, progress, {"hybrid": asdict(scenario.hybrid)})

@@ -1,0 +1,126 @@
+"""Initial guesses for the OCP and the RH hybrid: straight lines, an APF rollout,
+and a solution interpolated onto another grid.
+
+The minimum-time problem has several local optima and what a local solver finds
+depends on where it starts, so the guesses are data the caller chooses among
+(see :func:`apf_ocp.ocp.solve_problem`).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .guidance.apf import APFGuidance
+from .simulate import goal_state, initial_state, simulate
+from .transcription import Solution
+
+#: multi-start: final-time factors about the heuristic guess, one per start
+TIME_FACTORS = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)
+
+
+def rollout(step: ca.Function, x0, controls, dt) -> np.ndarray:
+    """States under piecewise-constant ``controls`` through ``step`` (N+1 rows)."""
+    xs = [np.asarray(x0, float)]
+    for u in controls:
+        xs.append(np.asarray(step(xs[-1], u, dt)).ravel())
+    return np.array(xs)
+
+
+def time_guess(problem) -> float:
+    """``ocp.t_f_guess`` if set, else the vehicle's rough transit time [s]."""
+    sc = problem.scenario
+    if problem.settings.t_f_guess > 0:
+        return problem.settings.t_f_guess
+    dist = float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1]))
+    return sc.vehicle.time_guess(dist, sc.wind)
+
+
+def default_controls(problem) -> np.ndarray:
+    """The control of the default straight-line guess: the middle of a relaxed
+    problem's convexified set (no drag), or the vehicle's neutral control."""
+    sc, relaxation = problem.scenario, problem.relaxation
+    if relaxation is not None:
+        return np.array(list(relaxation.center) + [0.0] * (len(relaxation.controls) - 2), float)
+    heading = math.atan2(sc.goal[1] - sc.start[1], sc.goal[0] - sc.start[0])
+    return np.array(sc.vehicle.guess_control(sc.wind, heading), float)
+
+
+def line_guess(problem, t_f: float, controls=None) -> np.ndarray:
+    """States on the straight line start -> goal (velocity of a rest-to-rest
+    profile), controls given or the default."""
+    sc, N = problem.scenario, problem.nodes
+    start, goal = initial_state(sc), goal_state(sc)
+    s = np.linspace(0.0, 1.0, N + 1)
+    states = start[None, :] + s[:, None] * (goal - start)[None, :]
+    if sc.vehicle.has_velocity_state:
+        d = np.asarray(sc.goal) - np.asarray(sc.start)
+        speed_profile = 6.0 * s * (1.0 - s) / t_f  # derivative of 3s^2 - 2s^3
+        states[:, 2:4] = speed_profile[:, None] * d[None, :]
+        states[:, :2] = np.asarray(sc.start)[None, :] + (3 * s ** 2 - 2 * s ** 3)[:, None] * d[None, :]
+    if controls is None:
+        controls = default_controls(problem)
+    return problem.nlp.pack(states, np.broadcast_to(controls, (N, problem.nlp.nu)), t_f)
+
+
+def guesses(problem, count: int) -> list[tuple[str, np.ndarray]]:
+    """``count`` initial guesses for ``problem``, the default one first: straight
+    rest-to-rest lines with final times around the heuristic guess and the
+    vehicle's variants of its control (a sail's angle spread over its range, with
+    and without drag); a relaxed problem varies the final time only."""
+    sc = problem.scenario
+    t0 = time_guess(problem)
+    base = default_controls(problem)
+    out = []
+    for k in range(count):
+        f = TIME_FACTORS[k % len(TIME_FACTORS)]
+        u, label = (list(base), "") if problem.relaxation is not None else sc.vehicle.guess_variant(base, k, sc.wind)
+        out.append((f"line T={t0 * f:.3g}s{label}", line_guess(problem, t0 * f, np.array(u, float))))
+    return out
+
+
+def interpolate_solution(sol: Solution, nodes: int):
+    """A solution on another grid: states linearly, controls piecewise constant."""
+    n = len(sol.controls)
+    tc = np.linspace(0.0, sol.t_f, n + 1)
+    tf = np.linspace(0.0, sol.t_f, nodes + 1)
+    states = np.array([np.interp(tf, tc, sol.states[:, i]) for i in range(sol.states.shape[1])]).T
+    mid = 0.5 * (tf[:-1] + tf[1:])
+    idx = np.minimum((mid / (sol.t_f / n)).astype(int), n - 1)
+    return states, sol.controls[idx], sol.t_f
+
+
+def apf_guess(problem) -> np.ndarray:
+    """The baseline APF's closed-loop rollout (the law on the true model, run in the
+    planner's), resampled onto the OCP grid: positions and velocities at the
+    nodes, controls held, clipped into the bounds."""
+    law = APFGuidance(problem.model)
+    roll = simulate(problem.planner, law)
+    N = problem.nodes
+    T = float(roll.t[-1])
+    tn = np.linspace(0.0, T, N + 1)
+    states = np.array([np.interp(tn, roll.t, roll.states[:, i]) for i in range(roll.states.shape[1])]).T
+    states[-1] = goal_state(problem.scenario)
+    mid = 0.5 * (tn[:-1] + tn[1:])
+    idx = np.minimum(np.searchsorted(roll.t, mid) - 1, len(roll.controls) - 1).clip(0)
+    lbu, ubu = problem.nlp.control_bounds(0)
+    controls = np.clip(roll.controls[idx], lbu, ubu)
+    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
+
+
+def apf_plan_guess(law, planner, nlp, x0, dt: float, relaxation=None) -> np.ndarray:
+    """The APF ``law`` rolled out open loop over ``nlp``'s horizon in the planner's
+    model (intervals of ``dt``), as a guess for an RH NLP: controls clipped into
+    the bounds, or mapped to the relaxed control set."""
+    xs, us = [np.asarray(x0, float)], []
+    for k in range(nlp.N):
+        u = law(k * dt, xs[-1])
+        us.append(u)
+        xs.append(np.asarray(planner.planner_step(xs[-1], u, dt)).ravel())
+    us = np.array(us)
+    if relaxation is not None:  # the APF's sail angles as pushes
+        us = relaxation.from_controls(us)
+    else:
+        us = np.clip(us, *nlp.control_bounds(0))
+    return nlp.pack(np.array(xs), us)

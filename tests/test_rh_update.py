@@ -1,0 +1,222 @@
+"""The RH update as one CasADi Function, the stage API of MultipleShooting, and the
+hybrid as a law driven by simulate().
+
+References are independent of the update Function: the same NLP solved directly
+through ``MultipleShooting.solve`` with hand-shifted guesses, KKT residuals computed
+with NumPy from CasADi's derivative Functions, and the law's plan checked against
+the controls the Result reports.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import apf_ocp
+from apf_ocp.discretization import step_function
+from apf_ocp.guidance.hybrid import HybridGuidance, SoundRH, ThesisRH
+from apf_ocp.simulate import initial_state
+from apf_ocp.transcription import MultipleShooting
+
+from conftest import MOTORBOAT_TOML, SAILBOAT_TOML
+
+
+def motor(*overrides):
+    return apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=5", *overrides])
+
+
+# ------------------------------------------------------------------ the stage API
+
+def small_nlp(fixed_time=None, path=True):
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    dyn = ca.Function("f", [x, u], [ca.vertcat(x[1], u[0])])
+    return MultipleShooting(step_function(dyn, 1), 2, 1, 5, lbu=[-1.0], ubu=[1.0],
+                            path=(lambda u: [u[0] ** 2 - 0.5]) if path else None, fixed_time=fixed_time,
+                            terminal="free" if fixed_time else "fixed",
+                            terminal_cost=(lambda xN, p: ca.sumsqr(xN - p[2:4])) if fixed_time else None)
+
+
+def test_a_fixed_horizon_has_no_time_variable():
+    free, fixed = small_nlp(), small_nlp(fixed_time=2.0)
+    assert free.nz == 3 and fixed.nz == 2
+    assert free.nw == 6 * 3 + 5 and fixed.nw == 6 * 2 + 5
+    # stage-wise layout: z_k then u_k
+    assert [fixed.x_slice(k).start for k in range(6)] == [0, 3, 6, 9, 12, 15]
+    assert [fixed.u_slice(k).start for k in range(5)] == [2, 5, 8, 11, 14]
+    states, controls, t_f = fixed.unpack(fixed.pack(np.arange(12.0).reshape(6, 2), np.arange(5.0)[:, None]))
+    np.testing.assert_array_equal(states, np.arange(12.0).reshape(6, 2))
+    np.testing.assert_array_equal(controls[:, 0], np.arange(5.0))
+    assert t_f == 2.0
+
+
+def test_per_stage_control_bounds_can_be_read_and_set():
+    nlp = small_nlp(fixed_time=2.0)
+    lo, hi = nlp.control_bounds(3)
+    np.testing.assert_array_equal(lo, [-1.0])
+    np.testing.assert_array_equal(hi, [1.0])
+    nlp.set_control_bounds(3, [-0.2], [0.3])
+    assert nlp.lbw[nlp.u_slice(3)][0] == -0.2 and nlp.ubw[nlp.u_slice(3)][0] == 0.3
+    assert nlp.control_bounds(2)[0][0] == -1.0  # the other stages keep theirs
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_shift_moves_whole_stages_and_acts_alike_on_numbers_and_symbols(n):
+    nlp = small_nlp(fixed_time=2.0)
+    N = nlp.N
+    states = np.arange(2.0 * (N + 1)).reshape(N + 1, 2)
+    controls = 100.0 + np.arange(N, dtype=float)[:, None]
+    w = nlp.pack(states, controls)
+    lam_w = np.arange(nlp.nw, dtype=float)
+    lam_g = np.arange(nlp.ng, dtype=float)
+    ws, lws, lgs = nlp.shift(w, lam_w, lam_g, n)
+    s2, c2, _ = nlp.unpack(ws)
+    want_states = np.vstack([states[n:], np.repeat(states[-1:], n, axis=0)])
+    want_controls = np.vstack([controls[n:], np.repeat(controls[-1:], n, axis=0)])
+    np.testing.assert_array_equal(s2, want_states)
+    np.testing.assert_array_equal(c2, want_controls)
+    # multipliers: stage k takes stage min(k + n, N - 1)'s (state, control, constraints)
+    stage_w = nlp.nz + nlp.nu
+    for k in range(N):
+        src = min(k + n, N - 1)
+        np.testing.assert_array_equal(lws[k * stage_w:(k + 1) * stage_w], lam_w[src * stage_w:(src + 1) * stage_w])
+    np.testing.assert_array_equal(lws[N * stage_w:], lam_w[N * stage_w:])
+    stage_g = nlp.nz + 1  # gap rows and one path row
+    np.testing.assert_array_equal(lgs[:2], lam_g[:2])  # the initial-state rows keep theirs
+    for k in range(N):
+        src = min(k + n, N - 1)
+        np.testing.assert_array_equal(lgs[2 + k * stage_g:2 + (k + 1) * stage_g],
+                                      lam_g[2 + src * stage_g:2 + (src + 1) * stage_g])
+    # the same map on CasADi symbols
+    W, LW, LG = ca.MX.sym("w", nlp.nw), ca.MX.sym("lw", nlp.nw), ca.MX.sym("lg", nlp.ng)
+    f = ca.Function("shift", [W, LW, LG], list(nlp.shift(W, LW, LG, n)))
+    for got, want in zip(f(w, lam_w, lam_g), (ws, lws, lgs)):
+        np.testing.assert_array_equal(np.asarray(got).ravel(), want)
+
+
+def test_kkt_function_vanishes_at_a_solution_and_not_elsewhere():
+    nlp = small_nlp(fixed_time=2.0)
+    p = np.array([0.0, 0.0, 1.0, 0.0])
+    sol = nlp.solve(p, nlp.pack(np.zeros((6, 2)), np.zeros((5, 1))))
+    assert sol.success
+    kkt = nlp.kkt_function()
+    viol, dual = (float(v) for v in kkt(sol.w, p, sol.lam_w, sol.lam_g))
+    assert viol <= 1e-8 and dual <= 1e-6
+    # an independent gradient of the Lagrangian, from CasADi's derivative Functions, in NumPy
+    grad_f = ca.Function("gf", [nlp.nlp["x"], nlp.nlp["p"]], [ca.gradient(nlp.nlp["f"], nlp.nlp["x"])])
+    jac_g = ca.Function("jg", [nlp.nlp["x"], nlp.nlp["p"]], [ca.jacobian(nlp.nlp["g"], nlp.nlp["x"])])
+    moved = sol.w + 0.05
+    grad_L = (np.asarray(grad_f(moved, p)).ravel() + np.asarray(jac_g(moved, p)).T @ sol.lam_g + sol.lam_w)
+    _, dual_moved = (float(v) for v in kkt(moved, p, sol.lam_w, sol.lam_g))
+    assert dual_moved == pytest.approx(np.max(np.abs(grad_L)), rel=1e-12)
+    assert dual_moved > 1e-3
+
+
+# ------------------------------------------------------------------ the update Function
+
+def test_first_update_is_the_cold_solve_of_the_same_nlp():
+    sc = motor()
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    guess = rh.first_guess(x0)
+    u, dt, w, lam_w, lam_g, ok, viol, dual = rh.function(x0, guess, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    direct = rh.nlp.solve(rh.parameters(x0), guess)
+    assert direct.success and int(ok) == 1
+    np.testing.assert_allclose(np.asarray(w).ravel(), direct.w, rtol=0, atol=1e-9)
+    n = sc.hybrid.applied
+    np.testing.assert_allclose(np.asarray(u).T, direct.controls[:n], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(dt).ravel(), [sc.hybrid.dt] * n)
+    assert rh.solver_stats(0)["iter_count"] == direct.iterations
+
+
+def test_warm_update_shifts_inside_the_function():
+    """warm = 1 equals solving the warm instance from the hand-shifted previous plan."""
+    sc = motor()
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
+    x1 = first.states[sc.hybrid.applied] + np.array([0.01, -0.02, 0.001, 0.0])  # the measured state differs
+    out = rh.function(x1, first.w, first.lam_w, first.lam_g, 1)
+    ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, sc.hybrid.applied)
+    ref = rh.nlp.solve(rh.parameters(x1), rh.nlp.with_initial_state(ws, x1), lws, lgs, warm=True)
+    assert ref.success and int(out[5]) == 1
+    np.testing.assert_allclose(np.asarray(out[2]).ravel(), ref.w, rtol=0, atol=1e-9)
+    assert rh.solver_stats(1)["iter_count"] == ref.iterations
+    np.testing.assert_allclose(np.asarray(out[2]).ravel()[rh.nlp.x_slice(0)], x1, atol=1e-9)
+
+
+def test_update_flags_a_failed_solve():
+    sc = motor("hybrid.max_iter=1")
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    assert int(out[5]) == 0
+    assert not rh.solver_stats(0)["success"]
+    assert float(out[6]) > 1e-5 or float(out[7]) > 1e-3
+
+
+def test_sailboat_update_returns_sail_angles_within_bounds():
+    sc = apf_ocp.load_scenario(SAILBOAT_TOML)
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    assert int(out[5]) == 1
+    u = np.asarray(out[0]).T
+    lo, hi = sc.vehicle.control_bounds(sc.wind)
+    assert u.shape == (sc.hybrid.applied, 2)
+    assert np.all(u >= np.array(lo) - 1e-9) and np.all(u <= np.array(hi) + 1e-9)
+    # mapped back from the relaxed pushes: the vehicle's dynamics reproduce them
+    w = np.asarray(out[2]).ravel()
+    pushes = np.array([w[rh.nlp.u_slice(k)] for k in range(sc.hybrid.applied)])
+    np.testing.assert_allclose(rh.relaxation.from_controls(u), pushes, atol=1e-9)
+
+
+def test_thesis_update_rolls_out_its_own_guess():
+    sc = motor("hybrid.formulation='thesis'", "hybrid.dt=0.1", "hybrid.horizon=1.5", "hybrid.current_knowledge='none'")
+    rh = ThesisRH(sc)
+    x0 = initial_state(sc)
+    out = rh.function(x0, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    assert int(out[5]) == 1
+    w = np.asarray(out[2]).ravel()
+    states, controls, t_f = rh.nlp.unpack(w)
+    np.testing.assert_allclose(states[-1], rh.parameters(x0)[4:], atol=1e-6)  # ends at the APF's state
+    dt = np.asarray(out[1]).ravel()
+    np.testing.assert_allclose(dt, t_f / rh.N)
+    np.testing.assert_allclose(np.asarray(out[0]).T, controls[:sc.hybrid.applied] / dt[:, None], rtol=1e-12)
+
+
+# ------------------------------------------------------------------ the hybrid as a law
+
+def test_the_law_plays_back_each_plan_then_replans():
+    sc = motor()
+    law = HybridGuidance(sc)
+    x = initial_state(sc)
+    u0 = law(0.0, x)
+    assert law.counters["updates"] == 1 and law.hold == sc.hybrid.dt
+    for _ in range(sc.hybrid.applied - 1):  # the rest of the plan: no new update
+        law(0.0, x)
+    assert law.counters["updates"] == 1
+    law(0.0, x)
+    assert law.counters["updates"] == 2
+    assert np.linalg.norm(u0) <= sc.vehicle.accel_max + 1e-6
+
+
+def test_result_controls_are_the_plans_in_order():
+    """Every replanning of a run applies hybrid.applied intervals of hybrid.dt: the Result's
+    control grid is that, up to the last interval cut at the finish line."""
+    sc = motor()
+    r = apf_ocp.solve(sc, "hybrid")
+    dts = np.diff(r.controls["t"])
+    assert r.counters["fallback_steps"] == 0
+    np.testing.assert_allclose(dts[:-1], sc.hybrid.dt, rtol=0, atol=1e-9)
+    assert r.counters["updates"] == int(np.ceil(len(dts) / sc.hybrid.applied))
+
+
+@pytest.mark.parametrize("u_max", [0, 5])
+def test_sqpmethod_converges_on_the_motorboat(u_max):
+    """With T no longer a variable of the fixed-horizon NLP, sqpmethod/qrqp solves it."""
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, [f"stream.u_max={u_max}", "hybrid.solver='sqpmethod'"])
+    r = apf_ocp.solve(sc, "hybrid")
+    assert r.status == "converged", r.message
+    c = r.counters
+    assert c["nlp_failures"] <= 0.1 * c["updates"], c
+    assert np.max(np.hypot(r.controls["accel_x"], r.controls["accel_y"])) <= sc.vehicle.accel_max + 1e-6
