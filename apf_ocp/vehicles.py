@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -115,21 +116,28 @@ class Relaxation:
     def path(self, w):
         return [(w[0] - self.center[0]) ** 2 + (w[1] - self.center[1]) ** 2 - self.radius ** 2]
 
+    @cached_property
+    def _control_fn(self) -> ca.Function:
+        w = ca.SX.sym("w", len(self.controls))
+        return ca.Function("to_controls", [w], [self.control_map(w)])
+
+    @cached_property
+    def _effect_fn(self) -> ca.Function:
+        u = ca.SX.sym("u", self._control_fn.size1_out(0))
+        return ca.Function("from_controls", [u], [self.effect_map(u)])
+
     def to_controls(self, rows):
         """Relaxed rows (n, len(controls)) -> the vehicle's control rows."""
-        return _map_rows(self.control_map, rows, len(self.controls))
+        return _map_rows(self._control_fn, rows)
 
     def from_controls(self, rows):
         """The vehicle's control rows -> relaxed rows."""
-        rows = np.atleast_2d(np.asarray(rows, float))
-        return _map_rows(self.effect_map, rows, rows.shape[1])
+        return _map_rows(self._effect_fn, rows)
 
 
-def _map_rows(fn, rows, n_in):
-    w = ca.SX.sym("w", n_in)
-    mapped = ca.Function("map", [w], [fn(w)])
+def _map_rows(fn: ca.Function, rows) -> np.ndarray:
     rows = np.atleast_2d(np.asarray(rows, float))
-    return np.asarray(mapped.map(rows.shape[0])(rows.T)).T
+    return np.asarray(fn(rows.T)).T  # a Function called on n columns evaluates each
 
 
 def _spread_sail(vehicle, control, k, wind):

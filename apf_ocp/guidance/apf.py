@@ -236,10 +236,10 @@ class SailInversion:
         if self.relaxation is not None:
             # the exact inverse where the push is reachable: the push circle's polar angle
             accel = np.asarray(target, float) / dt
-            for drag in self._drags_on_circle(accel):
-                push = accel + np.array([0.0, drag])
-                starts.insert(0, np.array([float(self.relaxation.to_controls([[push[0], push[1], drag]])[0, 0]),
-                                           drag]))
+            drags = self._drags_on_circle(accel)
+            rows = [[accel[0], accel[1] + drag, drag] for drag in drags]
+            angles = self.relaxation.to_controls(rows)[:, 0]  # all inverses in one call
+            starts[:0] = [np.array([angle, drag]) for angle, drag in zip(angles[::-1], drags[::-1])]
         starts.append(0.5 * (np.where(np.isfinite(self.lo), self.lo, 0) + np.where(np.isfinite(self.hi),
                                                                                    self.hi, 0)))
         tol = self.TOL * (1.0 + float(np.linalg.norm(target)))
