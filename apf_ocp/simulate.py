@@ -9,7 +9,6 @@ the finish line, at the goal (within goal_tol, at most speed_tol), at
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
