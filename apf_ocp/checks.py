@@ -31,11 +31,7 @@ def number(value, key, *, positive=False, nonnegative=False, allow_inf=False, lo
         raise ScenarioError(f"must be positive, got {value:g}", key)
     if nonnegative and value < 0:
         raise ScenarioError(f"must not be negative, got {value:g}", key)
-    if lo is not None and value < lo:
-        raise ScenarioError(f"must be at least {lo:g}, got {value:g}", key)
-    if hi is not None and value > hi:
-        raise ScenarioError(f"must be at most {hi:g}, got {value:g}", key)
-    return value
+    return _within(value, key, lo, hi)
 
 
 def vector2(value, key) -> tuple[float, float]:
@@ -104,8 +100,13 @@ def integer(value, key, lo=None, hi=None) -> int:
             value = int(value)
         else:
             raise ScenarioError(f"expected a whole number, got {value!r}", key)
+    return _within(value, key, lo, hi)
+
+
+def _within(value, key, lo, hi):
+    """``value`` if it lies in [lo, hi] (either bound may be None)."""
     if lo is not None and value < lo:
-        raise ScenarioError(f"must be at least {lo}, got {value}", key)
+        raise ScenarioError(f"must be at least {lo:g}, got {value:g}", key)
     if hi is not None and value > hi:
-        raise ScenarioError(f"must be at most {hi}, got {value}", key)
+        raise ScenarioError(f"must be at most {hi:g}, got {value:g}", key)
     return value

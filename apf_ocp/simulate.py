@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -35,6 +36,7 @@ class Law:
     """
     hold: float = 0.1
     stops_at_goal: bool = False
+    counters = MappingProxyType({})  # a law that counts things sets its own dict
     iterations: int = 0
     compute_times: list | None = None
     commanded_position = None

@@ -220,3 +220,34 @@ def test_sqpmethod_converges_on_the_motorboat(u_max):
     c = r.counters
     assert c["nlp_failures"] <= 0.1 * c["updates"], c
     assert np.max(np.hypot(r.controls["accel_x"], r.controls["accel_y"])) <= sc.vehicle.accel_max + 1e-6
+
+
+def test_a_users_own_law_runs_through_the_one_loop():
+    """A plain Law subclass: thrust (0, 0.5) - 0.5 v, held 0.2 s, no current.  Re-simulated
+    here exactly (constant thrust over each hold: v' = a, y' = v), with the finish-line
+    crossing solved from the last interval's quadratic."""
+    from apf_ocp.model import compile_model
+    from apf_ocp.simulate import Law, run_law
+
+    class Damped(Law):
+        hold = 0.2
+
+        def __call__(self, t, x):
+            return np.array([0.0, 0.5]) - 0.5 * x[2:4]
+
+    line = 150.05  # off the 0.2 m grid the boat's y settles onto, so the crossing is strict
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", f"mission.goal=[80.0, {line}]"])
+    r = run_law("damped", compile_model(sc), Damped(), 0.0)
+    y, v, t, h = 0.0, 0.0, 0.0, 0.2
+    while True:
+        a = 0.5 - 0.5 * v
+        y_next = y + h * v + 0.5 * a * h * h
+        if y_next > line:
+            s = 2 * (line - y) / (v + np.sqrt(v * v + 2 * a * (line - y)))  # y + v s + a s^2 / 2 = line
+            t += s
+            break
+        y, v, t = y_next, v + a * h, t + h
+    assert r.t_f == pytest.approx(t, abs=1e-8)
+    assert r.final_state["y"] == pytest.approx(line, abs=1e-9)
+    assert r.final_state["x"] == pytest.approx(80.0, abs=1e-12)
+    assert r.counters == {} and r.compute.steps == len(r.controls["t"]) - 1

@@ -307,6 +307,7 @@ class HybridGuidance(Law):
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0}
         self.compute_times = []
         self.iterations = 0
+        self.hold = scenario.hybrid.dt
         self._previous = None  # (w, lam_w, lam_g) of the last successful plan
         self._plan = []        # controls still to apply: (u, hold), or None for an APF step
 
