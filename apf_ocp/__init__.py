@@ -6,6 +6,7 @@ compiled once per scenario (:func:`compile_model`) and shared by every method.
 """
 from .api import METHODS, solve
 from .errors import ScenarioError
+from .islands import Island
 from .fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, SumField, Uniform,
                      UserField, Wind)
 from .model import Model, compile_model
@@ -13,10 +14,10 @@ from .results import Compute, Result
 from .scenario import Scenario
 from .scenario_file import load_scenario, scenario_from_dict
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
-from . import vehicles, potentials, fields
+from . import vehicles, potentials, fields, plots
 
 __version__ = "0.1.0"
-__all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "load_scenario",
+__all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "Island", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "load_scenario",
            "scenario_from_dict", "compile_model", "Model", "Result", "Compute", "ParabolicStream",
            "Sandbar", "Uniform", "LinearShear", "ExpressionField", "UserField", "SumField", "Wind",
-           "vehicles", "potentials", "fields"]
+           "vehicles", "potentials", "fields", "plots"]

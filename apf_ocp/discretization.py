@@ -23,6 +23,15 @@ def rk4(f, x, u, dt, substeps):
     return x
 
 
+def rk4_path(f, x, u, dt, substeps) -> list:
+    """The states after each of ``substeps`` RK4 steps (the first entry is x)."""
+    h = dt / substeps
+    out = [x]
+    for _ in range(substeps):
+        out.append(rk4(f, out[-1], u, h, 1))
+    return out
+
+
 def step_function(dynamics: ca.Function, substeps: int, name: str = "step") -> ca.Function:
     """(x, u, dt) -> x_next by RK4 with ``substeps`` substeps on ``dynamics``."""
     nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)

@@ -126,9 +126,15 @@ class UserField(Field):
 
 @dataclass(frozen=True)
 class ExpressionField(Field):
-    """A current given as two expression strings of x and y (safe parser, no eval)."""
+    """A current given as two expression strings of x and y (safe parser, no eval).
+
+    The strings are parsed when the field is made, so a bad one is a
+    ScenarioError (key ``stream.u`` / ``stream.v``) before anything runs."""
     u: str = "0"
     v: str = "0"
+
+    def __post_init__(self):
+        self.velocity(ca.SX.sym("x"), ca.SX.sym("y"))
 
     def velocity(self, x, y):
         names = {"x": x, "y": y}

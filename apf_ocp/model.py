@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .discretization import rk4
+from .discretization import rk4, rk4_path
 from .fields import ScaledField
 from .scenario import Scenario
 
@@ -37,7 +37,9 @@ class Model:
     - ``planner_dynamics(x, u)`` the vehicle in the planner's current;
     - ``ground_velocity(x, u) -> v`` dx/dt, dy/dt [m/s];
     - ``step(x, u, dt) -> x_next`` RK4 with ``RK4_SUBSTEPS`` substeps, control held;
-    - ``planner_step(x, u, dt)`` the same in the planner's current.
+    - ``planner_step(x, u, dt)`` the same in the planner's current;
+    - ``step_path(x, u, dt) -> (x_next, positions)`` the plant's step with the
+      positions at its RK4 substeps (2 x RK4_SUBSTEPS + 1), for collision checks.
     """
     scenario: Scenario
     knowledge_scale: float
@@ -56,6 +58,7 @@ class Model:
     ground_velocity: ca.Function
     step: ca.Function
     planner_step: ca.Function
+    step_path: ca.Function
 
     def control_bounds(self):
         return self.scenario.vehicle.control_bounds(self.scenario.wind)
@@ -101,9 +104,12 @@ def _build(scenario: Scenario, scale: float) -> Model:
                        ["x", "u", "dt"], ["x_next"])
     planner_step = ca.Function("planner_step", [x, u, dt], [rk4(planner_dynamics, x, u, dt, RK4_SUBSTEPS)],
                                ["x", "u", "dt"], ["x_next"])
+    path = rk4_path(dynamics, x, u, dt, RK4_SUBSTEPS)  # the same arithmetic as step, every substep kept
+    step_path = ca.Function("step_path", [x, u, dt], [path[-1], ca.horzcat(*[p[:2] for p in path])],
+                            ["x", "u", "dt"], ["x_next", "positions"])
     return Model(scenario, scale, nx, nu, current, current_jacobian, planner_current, phi, grad_phi,
                  hess_phi, phi_goal, grad_phi_goal, dynamics, planner_dynamics, ground_velocity,
-                 step, planner_step)
+                 step, planner_step, step_path)
 
 
 def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> Model:

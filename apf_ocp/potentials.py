@@ -169,3 +169,20 @@ ATTRACTIVE_TYPES = {"quadratic": QuadraticAttractive, "gaussian": GaussianAttrac
                     "harmonic": HarmonicAttractive}
 REPULSIVE_TYPES = {"ellipse": EllipseRepulsive, "exponential": ExponentialRepulsive,
                    "inverse_distance": InverseDistanceRepulsive}
+
+
+@dataclass(frozen=True)
+class IslandRepulsive(Potential):
+    """phi = 1/2 w g rho (rho/d - 1)^2 for d < rho, else 0 (Khatib's FIRAS form, Eq. 2.5's
+    family), with d the island's distance from the shore [m] (``island.clearance``,
+    floored at rho/1000), rho = ``range`` [m], w = ``weight`` and g = ``scale`` (the
+    attractive gradient's size at the island, so the push is relative to the pull)."""
+    island: object
+    weight: float
+    range: float
+    scale: float
+
+    def value(self, p, goal):
+        d = ca.fmax(self.island.clearance(p), 1e-3 * self.range)
+        push = 0.5 * self.weight * self.scale * self.range * (self.range / d - 1.0) ** 2
+        return ca.if_else(d < self.range, push, 0.0)

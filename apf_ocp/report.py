@@ -210,9 +210,11 @@ def section_continuous(ctx: Context) -> str:
     s = chapter3.section_3_5(ctx.log)
     runs, sc, u_hist = s["runs"], s["scenario"], s["history_u_max"]
     rows = [[f"{u:g}", fmt(r.t_f, 1), fmt(r.position_error, 3), fmt(r.final_speed, 3), r.status,
-             f"{r.compute.per_step_median_s * 1e6:.0f} us"] for u, r in runs.items()]
-    table = md_table("U_max | t_f [s] | position error [m] | final speed [m/s] | status | per-step compute (median)",
-                   rows)
+             f"{r.compute.per_step_median_s * 1e6:.0f} us",
+             f"{s['limited'][u].status}: {s['limited'][u].t_f:.1f} s, limited {s['limited'][u].counters['limited_steps']}"
+             f" of {s['limited'][u].compute.steps} steps"] for u, r in runs.items()]
+    table = md_table("U_max | t_f [s] (idealized boat) | position error [m] | final speed [m/s] | status | per-step "
+                     f"compute (median) | the file's boat (accel_max = {num(sc.vehicle.accel_max)} m/s^2)", rows)
     fig = ctx.figure("fig_3_17_continuous.png")
     plot_panels(sc, [(f"continuous control (Eq. 3.13), U_max = {min(runs)}..{max(runs)}",
                       [(f"U_max = {u}", r) for u, r in runs.items()])],

@@ -12,7 +12,10 @@ import tempfile
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-STATUSES = ("converged", "not_converged", "infeasible", "failed")
+from .errors import ScenarioError
+
+#: every status a Result may have (docs/api.md#statuses)
+STATUSES = ("converged", "not_converged", "infeasible", "hit_bank", "collision", "diverged", "interrupted")
 
 
 @dataclass
@@ -45,6 +48,7 @@ class Result:
     counters: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
 
     @property
     def converged(self) -> bool:
@@ -61,16 +65,44 @@ class Result:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Result":
+    def from_dict(cls, d: dict, source: str = "<json>") -> "Result":
+        """Rebuild a Result from its JSON object; bad data (not an object, a required
+        key missing, a value of the wrong type) is a ScenarioError naming ``source``."""
+        check_result_dict(cls, d, source)
         known = {f for f in cls.__dataclass_fields__}
         kw = {k: v for k, v in d.items() if k in known}
-        kw["compute"] = Compute(**d.get("compute", {}))
+        kw["compute"] = Compute(**{k: (math.nan if v is None else v) for k, v in d.get("compute", {}).items()})
         kw["extra"] = {k: v for k, v in d.items() if k not in known and k != "converged"}
         return cls(**kw)
 
     @classmethod
-    def from_json(cls, text: str) -> "Result":
-        return cls.from_dict(json.loads(text))
+    def from_json(cls, text, source: str = "<json>") -> "Result":
+        """A Result from JSON text; text that is not a result's JSON is a ScenarioError."""
+        if not isinstance(text, (str, bytes, bytearray)):
+            raise ScenarioError(f"expected JSON text, got {type(text).__name__}", source=source)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
+                                source=source) from None
+        except (ValueError, RecursionError) as exc:  # undecodable bytes, absurd nesting
+            raise ScenarioError(f"not valid JSON: {type(exc).__name__}", source=source) from None
+        return cls.from_dict(data, source)
+
+    @classmethod
+    def load(cls, path) -> "Result":
+        """A Result from a JSON file (as :meth:`save` writes); errors name the file."""
+        path = os.fspath(path)
+        try:
+            with open(path, "rb") as fh:
+                text = fh.read()
+        except FileNotFoundError:
+            raise ScenarioError("no such file", source=path) from None
+        except IsADirectoryError:
+            raise ScenarioError("is a directory, not a result file", source=path) from None
+        except OSError as exc:
+            raise ScenarioError(f"cannot read: {exc.strerror or exc}", source=path) from None
+        return cls.from_json(text, source=path)
 
     def save(self, path) -> None:
         """Write the JSON atomically: an existing file is replaced only once the
@@ -78,13 +110,69 @@ class Result:
         write_text_atomic(path, self.to_json() + "\n")
 
     def summary(self) -> str:
+        """One line, led by the status and the message.  A run that did not converge
+        says so before any metric; for an OCP it gives the miss of the plan
+        re-simulated on the true plant (``open_loop_check``), not the plan's own end."""
         def f(value, digits=3):
-            return "n/a" if value is None else f"{value:.{digits}f}"
-        return (f"{self.method} on {self.scenario}: {self.status}; t_f = {f(self.t_f)} s, "
-                f"x-distance from goal = {f(self.x_distance_from_goal)} m, position error = "
-                f"{f(self.position_error)} m, final speed = {f(self.final_speed)} m/s, "
-                f"total distance = {f(self.total_distance, 2)} m; compute {self.compute.total_s:.3f} s "
-                f"(build {self.compute.build_s:.3f} s, solve {self.compute.solve_s:.3f} s)")
+            return "n/a" if not isinstance(value, (int, float)) else f"{value:.{digits}f}"
+        head = f"{self.method} on {self.scenario}: {self.status}" + (f": {self.message}" if self.message else "")
+        check = self.extra.get("open_loop_check")
+        miss = check.get("position_error") if isinstance(check, dict) else None
+        if not self.converged and isinstance(miss, (int, float)):
+            head += f"; the plan re-simulated on the true plant ends {f(miss)} m from the goal"
+            where = (f"the plan's own end {f(self.position_error)} m from the goal "
+                     f"(x-distance {f(self.x_distance_from_goal)} m)")
+        else:
+            where = (f"x-distance from goal = {f(self.x_distance_from_goal)} m, position error = "
+                     f"{f(self.position_error)} m")
+        c = self.compute
+        return (f"{head}; t_f = {f(self.t_f)} s, {where}, final speed = {f(self.final_speed)} m/s, "
+                f"total distance = {f(self.total_distance, 2)} m; compute {f(c.total_s)} s "
+                f"(build {f(c.build_s)} s, solve {f(c.solve_s)} s)")
+
+
+def _json_kind(value) -> str:
+    """What a JSON value is, in JSON's words."""
+    if value is None:
+        return "null"
+    for kinds, name in ((bool, "a boolean"), ((int, float), "a number"), (str, "a string"), (dict, "an object"),
+                        ((list, tuple), "an array")):
+        if isinstance(value, kinds):
+            return name
+    return type(value).__name__
+
+
+_EXPECTED = {"str": (str, "a string"), "dict": (dict, "an object"), "list": (list, "an array"),
+             "Compute": (dict, "an object")}
+
+
+def check_result_dict(cls, d, source: str = "<json>") -> None:
+    """Check a Result's JSON object against the dataclass's fields: every field
+    without a default present; strings, objects and arrays where the field's type
+    says so; numbers (or null, as NaN is written) for the floats."""
+    from dataclasses import MISSING, fields
+
+    if not isinstance(d, dict):
+        raise ScenarioError(f"expected a JSON object (a result), got {_json_kind(d)}", source=source)
+    specs = [f for f in fields(cls) if f.name != "extra"]
+    missing = [f.name for f in specs if f.default is MISSING and f.default_factory is MISSING and f.name not in d]
+    if missing:
+        raise ScenarioError(f"missing required key(s) of a result: {', '.join(missing)}", missing[0], source)
+    for f in specs:
+        if f.name not in d:
+            continue
+        value, kind = d[f.name], str(f.type)
+        if kind in _EXPECTED and not isinstance(value, _EXPECTED[kind][0]):
+            raise ScenarioError(f"expected {_EXPECTED[kind][1]}, got {_json_kind(value)}", f.name, source)
+        if kind == "float" and value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ScenarioError(f"expected a number, got {_json_kind(value)}", f.name, source)
+    compute = d.get("compute", {})
+    names = [f.name for f in fields(Compute)]
+    for key, value in compute.items():
+        if key not in names:
+            raise ScenarioError(f"unknown key; expected one of {', '.join(names)}", f"compute.{key}", source)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ScenarioError(f"expected a number, got {_json_kind(value)}", f"compute.{key}", source)
 
 
 def write_text_atomic(path, text: str) -> None:

@@ -12,11 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+import casadi as ca
+
 from . import fields as F
 from . import potentials as P
 from .checks import number, string, vector2
 from .errors import ScenarioError
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
+from .islands import Island, check_outside
 from .vehicles import KinematicSailboat, Sailboat, Vehicle
 
 
@@ -28,7 +31,9 @@ class Scenario:
     of CasADi symbols; ``vehicle`` one of :mod:`apf_ocp.vehicles`; ``start`` and
     ``goal`` positions [m]; ``width`` [m] the stream width (banks at y = 0 and
     y = width; ``None`` for no banks, taken from a :class:`ParabolicStream` when
-    not given); ``obstacles`` repulsive potentials; ``apf`` and ``mission`` settings.
+    not given); ``obstacles`` guidance-only repulsive potentials; ``islands``
+    solid :class:`~apf_ocp.islands.Island` obstacles of the world; ``apf`` and
+    ``mission`` settings.
     """
     name: str
     current: Any
@@ -37,6 +42,7 @@ class Scenario:
     goal: tuple
     wind: F.Wind | None = None
     obstacles: tuple = ()
+    islands: tuple = ()
     apf: APFSettings | None = None
     mission: Mission | None = None
     ocp: OCPSettings | None = None
@@ -75,6 +81,16 @@ class Scenario:
             for i, obstacle in enumerate(self.obstacles):
                 if not isinstance(obstacle, tuple(P.REPULSIVE_TYPES.values())):
                     raise ScenarioError("must be a repulsive potential from apf_ocp.potentials", f"obstacles[{i}]")
+            if isinstance(self.islands, Island):
+                set_(self, "islands", (self.islands,))
+            if not isinstance(self.islands, (tuple, list)):
+                raise ScenarioError("must be a tuple of apf_ocp.Island", "islands")
+            set_(self, "islands", tuple(self.islands))
+            for i, island in enumerate(self.islands):
+                if not isinstance(island, Island):
+                    raise ScenarioError("must be an apf_ocp.Island", f"islands[{i}]")
+            check_outside(self.islands, self.start, "mission.start")
+            check_outside(self.islands, self.goal, "mission.goal")
             set_(self, "apf", self.apf if self.apf is not None else APFSettings())
             set_(self, "mission", self.mission if self.mission is not None else Mission())
             set_(self, "ocp", self.ocp if self.ocp is not None else OCPSettings())
@@ -109,8 +125,19 @@ class Scenario:
 
     # -- derived pieces
     def potential(self) -> P.PotentialSum:
-        """The guidance potential: the attractive term plus the obstacles."""
-        return P.PotentialSum((self.apf.attractive_potential(),) + self.obstacles)
+        """The guidance potential: the attractive term, the obstacles and a repulsion
+        from each island (``apf.island_weight``, ``apf.island_range``)."""
+        attractive = self.apf.attractive_potential()
+        return P.PotentialSum((attractive,) + self.obstacles + self._island_terms(attractive))
+
+    def _island_terms(self, attractive) -> tuple:
+        if not self.islands or self.apf.island_weight == 0:
+            return ()
+        r = ca.SX.sym("r", 2)
+        grad = ca.Function("grad", [r], [ca.gradient(attractive.value(r, ca.DM(self.goal)), r)])
+        return tuple(P.IslandRepulsive(island, self.apf.island_weight, self.apf.island_range,
+                                       float(ca.norm_2(grad(ca.DM(island.center)))))
+                     for island in self.islands)
 
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (validated again)."""

@@ -27,6 +27,7 @@ from . import fields as F
 from . import potentials as P
 from .checks import boolean, choice, matrix2, number, string, vector2
 from .errors import ScenarioError
+from .islands import Island
 from .scenario import Scenario
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, toml_keys
 from .vehicles import VEHICLE_TYPES, Vehicle
@@ -111,7 +112,8 @@ APF_KEYS = toml_keys(APFSettings)
 OCP_KEYS = toml_keys(OCPSettings)
 CONTINUOUS_KEYS = toml_keys(ContinuousSettings)
 HYBRID_KEYS = toml_keys(HybridSettings)
-TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles") + tuple(SECTIONS)
+ISLAND_KEYS = toml_keys(Island)
+TOP_KEYS = ("name", "description", "stream", "wind", "vehicle", "mission", "obstacles", "islands") + tuple(SECTIONS)
 
 #: keys a file must give although the Python class has a default
 VEHICLE_REQUIRED = {"heading_boat": ("speed",)}
@@ -226,6 +228,22 @@ def _read_obstacles(items, apf_Q) -> tuple:
     return tuple(o for o in obstacles if o is not None)
 
 
+def _read_islands(items) -> tuple:
+    """[[islands]] -> Island dataclasses; an error names the element (islands[1].radius)."""
+    if not isinstance(items, list):
+        raise ScenarioError("expected an array of tables [[islands]]", "islands")
+    out = []
+    for i, item in enumerate(items):
+        t = _Table(item, f"islands[{i}]", ISLAND_KEYS)
+        try:
+            out.append(Island(center=t.get("center", required=True), radius=t.get("radius"),
+                              semi_axes=t.get("semi_axes"), angle_deg=t.get("angle_deg", 0.0)))
+        except ScenarioError as err:  # the dataclass names "islands.radius": put the index in
+            key = err.key.replace("islands", f"islands[{i}]", 1) if err.key else f"islands[{i}]"
+            raise ScenarioError(err.problem, key) from None
+    return tuple(out)
+
+
 def _read_settings(top: _Table, section: str):
     """A settings table, straight into its dataclass (which checks every value)."""
     cls = SECTIONS[section]
@@ -245,8 +263,9 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         start, goal, mission = _read_mission(top.table("mission", MISSION_KEYS))
         apf = _read_settings(top, "apf")
         obstacles = _read_obstacles(top.get("obstacles", []), apf.Q)
+        islands = _read_islands(top.get("islands", []))
         return Scenario(name=name, current=current, vehicle=vehicle, start=start, goal=goal, wind=wind,
-                        obstacles=obstacles, apf=apf, mission=mission, ocp=_read_settings(top, "ocp"),
+                        obstacles=obstacles, islands=islands, apf=apf, mission=mission, ocp=_read_settings(top, "ocp"),
                         continuous=_read_settings(top, "continuous"), hybrid=_read_settings(top, "hybrid"),
                         width=width, source=source)
     except ScenarioError as err:
@@ -312,7 +331,13 @@ def read_toml(path) -> dict:
 
 def load_scenario(path, overrides=None) -> Scenario:
     """Read and validate a scenario file; ``overrides`` are dotted ``KEY=VALUE``
-    strings or a ``{key: value}`` mapping, checked like the file itself."""
+    strings (a single string is one override) or a ``{key: value}`` mapping,
+    checked like the file itself."""
+    if isinstance(overrides, str):  # one override, not a sequence of one-character overrides
+        overrides = [overrides]
+    elif overrides is not None and not isinstance(overrides, (dict, list, tuple)):
+        raise ScenarioError("expected a list of KEY=VALUE strings or a {key: value} dict, got "
+                            f"{type(overrides).__name__}", "overrides", "<python>")
     data = read_toml(path)
     if overrides:
         try:

@@ -28,6 +28,11 @@ DISCRETIZATIONS = ("rk4", "thesis")
 INITIAL_GUESSES = ("auto", "line", "apf")
 FORMULATIONS = ("sound", "thesis")
 
+#: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
+MAX_RH_NODES = 2000
+#: the most RK4 steps in the OCP's NLP (ocp.nodes * ocp.substeps): 5000 build in about 10 s
+MAX_OCP_STEPS = 20000
+
 
 def toml_keys(cls) -> tuple:
     """The keys of a dataclass's table in a scenario file: its field names, in order."""
@@ -57,8 +62,10 @@ class Mission:
     ``finish = "line"`` ends a run when the vehicle reaches the goal's y (the far
     bank in the thesis), within ``finish_tol`` [m]; ``"goal"`` when it is within
     ``goal_tol`` [m] of the goal at a speed below ``speed_tol`` [m/s].  A run also
-    ends at ``t_max`` [s].  A run has converged when its final position is within
-    ``goal_tol`` and its final ground speed within ``speed_tol``.
+    ends at ``t_max`` [s], and as ``diverged`` when its ground speed passes
+    ``max_speed`` [m/s] (a sanity bound: no boat here goes that fast).  A run has
+    converged when its final position is within ``goal_tol`` and its final ground
+    speed within ``speed_tol``.
     """
     start_velocity: tuple = (0.0, 0.0)
     goal_velocity: tuple = (0.0, 0.0)
@@ -67,6 +74,7 @@ class Mission:
     finish_tol: float = 0.1
     goal_tol: float = 1.0
     speed_tol: float = 0.5
+    max_speed: float = 1000.0
 
     def __post_init__(self):
         _store(self,
@@ -76,7 +84,8 @@ class Mission:
                finish=choice(self.finish, "mission.finish", FINISHES),
                finish_tol=number(self.finish_tol, "mission.finish_tol", positive=True),
                goal_tol=number(self.goal_tol, "mission.goal_tol", positive=True),
-               speed_tol=number(self.speed_tol, "mission.speed_tol", positive=True))
+               speed_tol=number(self.speed_tol, "mission.speed_tol", positive=True),
+               max_speed=number(self.max_speed, "mission.max_speed", positive=True))
 
 
 @dataclass(frozen=True)
@@ -95,6 +104,11 @@ class APFSettings:
     reversals of the commanded delta-v within ``stall_window`` steps; with
     ``escape`` the law then adds ``escape_speed`` [m/s] across -grad phi to
     delta-v (the literature's escape perturbation) until it moves on.
+    Islands: each adds the repulsion 1/2 w g rho (rho/d - 1)^2 within ``island_range``
+    rho [m] of its shore (d the distance from the shore, g the attractive
+    potential's gradient at the island's centre, w = ``island_weight``; 0 turns it
+    off): at d = rho/2 it pushes 4 w times as hard as the goal pulls there.  The
+    continuous law and the hybrid's cost-to-go use the same potential.
     """
     attractive: str = "quadratic"
     Q: tuple = ((0.002, 0.0), (0.0, 0.002))
@@ -114,6 +128,8 @@ class APFSettings:
     stall_window: int = 20
     escape: bool = False
     escape_speed: float = 1.0
+    island_weight: float = 1.0
+    island_range: float = 10.0
 
     def __post_init__(self):
         _store(self,
@@ -138,7 +154,9 @@ class APFSettings:
                stall_speed=number(self.stall_speed, "apf.stall_speed", nonnegative=True),
                stall_window=integer(self.stall_window, "apf.stall_window", lo=2, hi=100000),
                escape=boolean(self.escape, "apf.escape"),
-               escape_speed=number(self.escape_speed, "apf.escape_speed", positive=True))
+               escape_speed=number(self.escape_speed, "apf.escape_speed", positive=True),
+               island_weight=number(self.island_weight, "apf.island_weight", nonnegative=True),
+               island_range=number(self.island_range, "apf.island_range", positive=True))
 
     @property
     def knowledge_scale(self) -> float:
@@ -198,6 +216,11 @@ class OCPSettings:
                max_iter=integer(self.max_iter, "ocp.max_iter", lo=1, hi=100000),
                tol=number(self.tol, "ocp.tol", positive=True, hi=1.0),
                free_final_x=boolean(self.free_final_x, "ocp.free_final_x"))
+        steps = self.nodes * self.substeps
+        if steps > MAX_OCP_STEPS:  # the NLP's graph would take minutes and gigabytes to build
+            raise ScenarioError(f"ocp.nodes * ocp.substeps = {self.nodes} * {self.substeps} = {steps} RK4 steps "
+                                f"is more than the limit of {MAX_OCP_STEPS}; lower ocp.substeps or ocp.nodes",
+                                "ocp.substeps")
 
     @property
     def knowledge_scale(self) -> float:
@@ -287,6 +310,10 @@ class HybridSettings:
             raise ScenarioError(f"must not exceed hybrid.step ({d:g} s), got {dt:g}", "hybrid.dt")
         if abs(round(h / dt) * dt - h) > 1e-9 or abs(round(d / dt) * dt - d) > 1e-9:
             raise ScenarioError("hybrid.horizon and hybrid.step must be whole multiples of hybrid.dt", "hybrid.dt")
+        if round(h / dt) > MAX_RH_NODES:  # the RH NLP would take minutes to build and each replan to solve
+            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {round(h / dt)} RH intervals is "
+                                f"more than the limit of {MAX_RH_NODES}; shorten hybrid.horizon or lengthen "
+                                "hybrid.dt", "hybrid.horizon")
 
     @property
     def knowledge_scale(self) -> float:

@@ -15,12 +15,18 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .contact import BANK_TOL, first_contact, root_in_step
 from .errors import ScenarioError
 from .model import Model
 from .results import Compute, Result
 
 #: the most steps one closed-loop run may take
 MAX_STEPS = 10_000_000
+#: a command counts as limited when it asks for more than this much beyond the
+#: vehicle's limit (below: an NLP's constraint tolerance); it is clipped either way
+LIMIT_TOL = 1e-6
+#: run endings that are the Result's status (the message says where and when)
+ENDINGS = ("hit_bank", "collision", "diverged", "interrupted")
 
 
 class Law:
@@ -47,17 +53,25 @@ class Law:
     def extras(self, n_controls: int) -> dict:
         return {}
 
+    def warnings(self) -> list[str]:
+        """Plain sentences about the run (e.g. every sail solve fell back)."""
+        return []
+
 
 @dataclass
 class Rollout:
-    """A propagated trajectory: states at t (n+1 rows), controls held over each
-    interval (n rows), and why it ended."""
+    """A propagated trajectory: states at t (n+1 rows), the applied controls held
+    over each interval (n rows), why it ended (``detail`` says where and when for
+    a contact or a divergence), and how often the plant limited the command."""
     t: np.ndarray
     states: np.ndarray
     controls: np.ndarray
     ended: str
     step_times: list = field(default_factory=list)
     commanded_positions: np.ndarray | None = None
+    detail: str = ""
+    limited_steps: int = 0
+    max_command_ratio: float = 0.0
 
 
 def initial_state(scenario) -> np.ndarray:
@@ -95,9 +109,10 @@ def crossed_line(mission, start_y: float, goal_y: float, y: float) -> bool:
 
 def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None = None,
              progress=None) -> Rollout:
-    """Run ``law(t, x) -> u`` in closed loop with the true plant ``model.step``,
-    holding each control for ``law.hold`` [s], until an end rule fires (see the
-    module docstring)."""
+    """Run ``law(t, x) -> u`` in closed loop with the true plant, holding each
+    control for ``law.hold`` [s], until an end rule fires (see the module
+    docstring).  The plant applies the vehicle's limits to the command
+    (``Vehicle.apply_limits``); the Rollout holds the applied controls."""
     scenario = model.scenario
     mission = mission or scenario.mission
     t_max = mission.t_max if t_max is None else t_max
@@ -105,72 +120,112 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
         x0 = initial_state(scenario)
     goal = np.asarray(scenario.goal, float)
     start_y, goal_y = scenario.start[1], scenario.goal[1]
+    line_y = goal_y if mission.finish == "line" else None
     if t_max / law.hold > MAX_STEPS:
         raise ScenarioError(f"t_max / dt = {t_max / law.hold:.3g} steps is more than the {MAX_STEPS:.0e} a run "
                             "may take", "mission.t_max", scenario.source)
-    ts, xs, us, cmd, step_times = [0.0], [np.asarray(x0, float)], [], [], []
-    ended = "t_max"
+    roll = Rollout(np.zeros(0), np.zeros(0), np.zeros(0), "t_max")
+    ts, xs, us, cmd = [0.0], [np.asarray(x0, float)], [], []
     x, t = xs[0], 0.0
-    for k in range(MAX_STEPS):
-        if t >= t_max - 1e-9:
-            break
-        tic = time.perf_counter()
-        u = np.asarray(law(t, x), float).ravel()
-        step_times.append(time.perf_counter() - tic)
-        dt = law.hold
-        cmd.append(law.commanded_position)
-        x_next = np.asarray(model.step(x, u, dt)).ravel()
-        if not np.all(np.isfinite(x_next)):
-            ended = "non_finite"
-            cmd.pop()
-            break
-        t = t + dt
-        us.append(u)
-        ts.append(t)
-        xs.append(x_next)
-        x = x_next
-        if progress is not None and k % 200 == 0:
-            progress(t, t_max)
-        if mission.finish == "line" and crossed_line(mission, start_y, goal_y, x[1]):
-            _end_on_line(model, ts, xs, u, goal_y)
-            ended = "finish_line"
-            break
-        if mission.finish == "goal" or law.stops_at_goal:
-            speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u)).ravel()))
-            if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
-                ended = "goal"
+    try:
+        for k in range(MAX_STEPS):
+            if t >= t_max - 1e-9:
                 break
-    else:
-        ended = "step_cap"
-    commanded = None
-    if cmd and all(c is not None for c in cmd):
-        commanded = np.array(cmd, float)
-    return Rollout(np.array(ts), np.array(xs), np.array(us).reshape(len(us), model.nu),
-                   ended, step_times, commanded)
+            tic = time.perf_counter()
+            command = np.asarray(law(t, x), float).ravel()
+            roll.step_times.append(time.perf_counter() - tic)
+            dt = law.hold
+            u, ratio = scenario.vehicle.apply_limits(command, scenario.wind)
+            roll.max_command_ratio = max(roll.max_command_ratio, ratio)
+            roll.limited_steps += int(ratio > 1.0 + LIMIT_TOL)
+            x_next, positions = (np.asarray(v) for v in model.step_path(x, u, dt))
+            x_next = x_next.ravel()
+            speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x_next, u)).ravel()))
+            if not (np.all(np.isfinite(x_next)) and speed <= mission.max_speed):
+                roll.ended = "diverged"
+                roll.detail = (f"the state became non-finite at t = {t + dt:.4g} s" if not np.isfinite(speed)
+                               else f"ground speed {speed:.4g} m/s passed mission.max_speed "
+                                    f"({mission.max_speed:g} m/s) at t = {t + dt:.4g} s")
+                break
+            cmd.append(law.commanded_position)
+            contact = first_contact(scenario, positions, line_y)
+            if contact is not None:
+                h, x_next = _contact_state(model, x, u, dt, positions.shape[1] - 1, contact)
+                roll.ended = "hit_bank" if contact.kind == "bank" else "collision"
+                roll.detail = _contact_text(scenario, contact, t + h, x_next)
+                t = t + h
+                us.append(u)
+                ts.append(t)
+                xs.append(x_next)
+                break
+            if scenario.width is not None:  # within BANK_TOL beyond a bank is on it
+                if -BANK_TOL <= x_next[1] < 0.0:
+                    x_next[1] = 0.0
+                elif scenario.width < x_next[1] <= scenario.width + BANK_TOL:
+                    x_next[1] = scenario.width
+            t = t + dt
+            us.append(u)
+            ts.append(t)
+            xs.append(x_next)
+            x = x_next
+            if progress is not None and k % 200 == 0:
+                progress(t, t_max)
+            if line_y is not None and crossed_line(mission, start_y, goal_y, x[1]):
+                _end_on_line(model, ts, xs, u, goal_y)
+                roll.ended = "finish_line"
+                break
+            if mission.finish == "goal" or law.stops_at_goal:
+                speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u)).ravel()))
+                if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
+                    roll.ended = "goal"
+                    break
+        else:
+            roll.ended = "step_cap"
+    except KeyboardInterrupt:
+        roll.ended, roll.detail = "interrupted", f"interrupted at t = {t:.4g} s"
+    if cmd and len(cmd) == len(us) and all(c is not None for c in cmd):
+        roll.commanded_positions = np.array(cmd, float)
+    roll.t, roll.states = np.array(ts), np.array(xs)
+    roll.controls = np.array(us).reshape(len(us), model.nu)
+    return roll
+
+
+def _contact_state(model, x, u, dt, substeps, contact):
+    """(time into the step, state) where the path meets the bank (exactly, by a
+    root of y - bank on the plant) or the island's shore (along the chord)."""
+    h = contact.time(dt, substeps)
+    if contact.kind == "bank":
+        lo, hi = contact.segment * dt / substeps, (contact.segment + 1) * dt / substeps
+        f = (lambda xx: xx[1] - contact.bank_y)
+        x_lo = np.asarray(model.step(x, u, lo)).ravel() if lo > 0 else x
+        x_hi = np.asarray(model.step(x, u, hi)).ravel()
+        if f(x_lo) * f(x_hi) < 0:
+            h, xh = root_in_step(model.step, x, u, lo, hi, f, f(x_lo), f(x_hi))
+        else:
+            xh = np.asarray(model.step(x, u, h)).ravel() if h > 0 else x.copy()
+        xh[1] = contact.bank_y  # on the bank, not a rounding error beyond it
+        return h, xh
+    return h, (np.asarray(model.step(x, u, h)).ravel() if h > 0 else x.copy())
+
+
+def _contact_text(scenario, contact, t, x) -> str:
+    if contact.kind == "bank":
+        side = "near" if contact.bank_y == 0.0 else "far"
+        return f"hit the {side} bank (y = {contact.bank_y:g} m) at x = {x[0]:.2f} m, t = {t:.3f} s"
+    island = scenario.islands[contact.island]
+    return (f"hit island {contact.island} (centre ({island.center[0]:g}, {island.center[1]:g})) at "
+            f"({x[0]:.2f}, {x[1]:.2f}) m, t = {t:.3f} s")
 
 
 def _end_on_line(model, ts, xs, u, goal_y):
     """If the last interval passed the finish line, end it on the line: integrate
-    that interval again for the fraction of dt that reaches y = goal_y (a few
-    safeguarded secant steps on the plant), so t_f does not depend on dt."""
+    that interval again for the fraction of dt that reaches y = goal_y, so t_f
+    does not depend on dt."""
     x0, dt = xs[-2], ts[-1] - ts[-2]
     f0, f1 = x0[1] - goal_y, xs[-1][1] - goal_y
     if f0 * f1 >= 0:
         return
-    lo, hi, flo, fhi = 0.0, dt, f0, f1
-    for _ in range(60):
-        h = hi - fhi * (hi - lo) / (fhi - flo)
-        if not lo < h < hi:
-            h = 0.5 * (lo + hi)
-        xh = np.asarray(model.step(x0, u, h)).ravel()
-        fh = xh[1] - goal_y
-        if abs(fh) < 1e-12 or hi - lo < 1e-14:
-            break
-        if fh * flo < 0:
-            hi, fhi = h, fh
-        else:
-            lo, flo = h, fh
-    xs[-1] = xh
+    h, xs[-1] = root_in_step(model.step, x0, u, 0.0, dt, lambda xx: xx[1] - goal_y, f0, f1)
     ts[-1] = ts[-2] + h
 
 
@@ -196,27 +251,33 @@ def metrics(model: Model, states, controls, t) -> dict:
 def build_result(method: str, model: Model, t, states, controls, control_t, *, build_s: float,
                  solve_s: float, step_times=(), iterations: int = 0, ended: str = "",
                  counters=None, settings=None, extra=None, status: str | None = None,
-                 message: str = "") -> Result:
-    """Assemble a :class:`Result` from a trajectory; status "converged" when the final
+                 message: str = "", warnings=()) -> Result:
+    """Assemble a :class:`Result` from a trajectory.  The status is the run's end
+    when that was a contact, a divergence or an interruption (``ended`` one of
+    ``ENDINGS``, ``message`` where and when); otherwise "converged" when the final
     position is within goal_tol and the final speed within speed_tol."""
     scenario = model.scenario
     mission = scenario.mission
     m = metrics(model, states, controls, t)
     if status is None:
         ok = m["position_error"] <= mission.goal_tol and m["final_speed"] <= mission.speed_tol
-        if ended == "non_finite":
-            status, message = "failed", message or "the state became non-finite"
+        if ended in ENDINGS:
+            status = ended
         elif ok:
             status = "converged"
         else:
             status = "not_converged"
             why = []
             if m["position_error"] > mission.goal_tol:
-                why.append(f"ended {m['position_error']:.2f} m from the goal (goal_tol {mission.goal_tol:g} m)")
+                why.append(f"ended {beyond(m['position_error'], mission.goal_tol)} m from the goal > goal_tol "
+                           f"{mission.goal_tol:g} m")
             if m["final_speed"] > mission.speed_tol:
-                why.append(f"final speed {m['final_speed']:.2f} m/s (speed_tol {mission.speed_tol:g} m/s)")
+                why.append(f"final speed {beyond(m['final_speed'], mission.speed_tol)} m/s > speed_tol "
+                           f"{mission.speed_tol:g} m/s")
             if ended == "t_max":
                 why.append(f"stopped at t_max = {mission.t_max:g} s")
+            if ended == "step_cap":
+                why.append(f"stopped after {MAX_STEPS:.0e} steps")
             message = message or "; ".join(why)
     vel = m.pop("velocity")
     steps = list(step_times)
@@ -233,7 +294,29 @@ def build_result(method: str, model: Model, t, states, controls, control_t, *, b
                       per_step_max_s=float(np.max(steps)) if steps else 0.0, iterations=int(iterations))
     return Result(method=method, scenario=scenario.name, status=status, compute=compute,
                   trajectory=trajectory, controls=ctrl, message=message or f"ended at {ended}",
-                  counters=dict(counters or {}), settings=dict(settings or {}), extra=dict(extra or {}), **m)
+                  counters=dict(counters or {}), settings=dict(settings or {}), extra=dict(extra or {}),
+                  warnings=list(warnings), **m)
+
+
+def beyond(value: float, limit: float) -> str:
+    """``value`` with the digits that show it is beyond ``limit`` (0.504, not 0.50)."""
+    for digits in range(2, 10):
+        text = f"{value:.{digits}f}"
+        if (float(text) > limit) == (value > limit) and float(text) != limit:
+            return text
+    return repr(value)
+
+
+def run_warnings(scenario, roll: Rollout, law: Law) -> list[str]:
+    """Plain sentences about a closed-loop run that its status does not say."""
+    out = []
+    if roll.limited_steps:
+        out.append(f"the plant limited the commanded control {roll.limited_steps} of {len(roll.controls)} times "
+                   f"(the largest command was {roll.max_command_ratio:.3g} times what the vehicle can do)")
+    wind = scenario.wind
+    if scenario.vehicle.sails and wind is not None and wind.speed == 0:
+        out.append("the wind speed is 0: the sailboat has nothing to sail with")
+    return out + list(law.warnings())
 
 
 def run_law(method: str, model: Model, law: Law, build_s: float, progress=None, settings=None) -> Result:
@@ -248,6 +331,8 @@ def run_law(method: str, model: Model, law: Law, build_s: float, progress=None, 
         extra["commanded_positions"] = {"x": roll.commanded_positions[:, 0].tolist(),
                                         "y": roll.commanded_positions[:, 1].tolist()}
     step_times = roll.step_times if law.compute_times is None else law.compute_times
+    counters = {**law.counters, "limited_steps": roll.limited_steps, "max_command_ratio": roll.max_command_ratio}
     return build_result(method, model, roll.t, roll.states, roll.controls, roll.t, build_s=build_s,
                         solve_s=solve_s, step_times=step_times, iterations=law.iterations, ended=roll.ended,
-                        counters=law.counters, settings=settings, extra=extra)
+                        counters=counters, settings=settings, extra=extra, message=roll.detail,
+                        warnings=run_warnings(model.scenario, roll, law))

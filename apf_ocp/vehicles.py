@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -19,6 +18,7 @@ import numpy as np
 from .checks import number as _number
 from .errors import ScenarioError
 from .fields import Wind
+from .relaxation import Relaxation, push_circle
 
 INF = math.inf
 
@@ -31,6 +31,9 @@ class Vehicle:
     controls: tuple = ()
     #: (name in results, factor from model units, unit) per control
     control_report: tuple = ()
+
+    #: driven by the wind through a sail
+    sails: bool = False
 
     @property
     def has_velocity_state(self) -> bool:
@@ -64,6 +67,20 @@ class Vehicle:
         """The bound on the thrust norm |a| [m/s^2] (inf: none, or not thrust-driven)."""
         return INF
 
+    def apply_limits(self, control, wind: Wind | None) -> tuple[np.ndarray, float]:
+        """What the vehicle does with a commanded control: (the applied control, the
+        ratio commanded/available, 1 when within limits).  Box bounds clip each
+        control; the ratio is the largest |u - middle| / half-range of a bounded
+        control (1 on a bound, above 1 beyond it)."""
+        u = np.asarray(control, float)
+        lbu, ubu = (np.asarray(b, float) for b in self.control_bounds(wind))
+        bounded = np.isfinite(lbu) & np.isfinite(ubu) & (ubu > lbu)
+        ratio = 0.0
+        if np.any(bounded):
+            mid, half = 0.5 * (lbu + ubu)[bounded], 0.5 * (ubu - lbu)[bounded]
+            ratio = float(np.max(np.abs(u[bounded] - mid) / half))
+        return np.clip(u, lbu, ubu), ratio
+
     def check_plannable(self, source=None) -> None:
         """Raise :class:`ScenarioError` when the minimum-time OCP is not defined for
         this vehicle as configured."""
@@ -89,57 +106,6 @@ class Vehicle:
         raise NotImplementedError(f"{self.kind} has no braking bound")
 
 
-@dataclass(frozen=True)
-class Relaxation:
-    """A vehicle's control set, convexified: the same dynamics written in an
-    *effect* variable (the wind's push, the velocity through the water) that
-    enters linearly, with its nonconvex set (a circle) replaced by the disk it
-    bounds.  For minimum time the relaxed optimum lies on the circle, so the
-    relaxation is exact; its value is that it has far fewer local optima, so
-    it is the default way into the original problem (see apf_ocp.ocp).
-
-    ``controls`` names the relaxed controls, ``lbu``/``ubu`` box them,
-    ``path(w)`` gives g(w) <= 0, ``dynamics(state, w, current)`` the state
-    derivative; ``control_map(w)`` (CasADi) maps a relaxed control back to the
-    vehicle's controls and ``effect_map(u)`` the vehicle's controls to the relaxed
-    one; ``to_controls(rows)`` and ``from_controls(rows)`` apply them to NumPy rows.
-    """
-    controls: tuple
-    lbu: tuple
-    ubu: tuple
-    center: tuple
-    radius: float
-    dynamics: object
-    control_map: object
-    effect_map: object
-
-    def path(self, w):
-        return [(w[0] - self.center[0]) ** 2 + (w[1] - self.center[1]) ** 2 - self.radius ** 2]
-
-    @cached_property
-    def _control_fn(self) -> ca.Function:
-        w = ca.SX.sym("w", len(self.controls))
-        return ca.Function("to_controls", [w], [self.control_map(w)])
-
-    @cached_property
-    def _effect_fn(self) -> ca.Function:
-        u = ca.SX.sym("u", self._control_fn.size1_out(0))
-        return ca.Function("from_controls", [u], [self.effect_map(u)])
-
-    def to_controls(self, rows):
-        """Relaxed rows (n, len(controls)) -> the vehicle's control rows."""
-        return _map_rows(self._control_fn, rows)
-
-    def from_controls(self, rows):
-        """The vehicle's control rows -> relaxed rows."""
-        return _map_rows(self._effect_fn, rows)
-
-
-def _map_rows(fn: ca.Function, rows) -> np.ndarray:
-    rows = np.atleast_2d(np.asarray(rows, float))
-    return np.asarray(fn(rows.T)).T  # a Function called on n columns evaluates each
-
-
 def _spread_sail(vehicle, control, k, wind):
     """The k-th multi-start's sail angle, spread over the sail's range."""
     fractions = (0.15, 0.5, 0.85, 0.3, 0.7)
@@ -147,20 +113,6 @@ def _spread_sail(vehicle, control, k, wind):
     control = list(control)
     control[0] = lo[0] + fractions[k % len(fractions)] * (hi[0] - lo[0])
     return control
-
-
-def _push_circle(wind: Wind):
-    """The wind's push W cos(theta - beta) (cos theta, sin theta) over theta in
-    [beta - 90, beta + 90] deg is the circle of radius W/2 about (W/2)(cos beta,
-    sin beta), met once, at polar angle 2 theta - beta (Eq. 3.7, A.1)."""
-    beta = wind.direction
-    center = (0.5 * wind.speed * math.cos(beta), 0.5 * wind.speed * math.sin(beta))
-
-    def sail_angle(push_x, push_y):  # CasADi: the polar angle about the centre, within pi of beta
-        phi = ca.atan2(push_y - center[1], push_x - center[0])
-        wrapped = ca.atan2(ca.sin(phi - beta), ca.cos(phi - beta))
-        return 0.5 * (beta + wrapped + beta)
-    return center, 0.5 * wind.speed, sail_angle
 
 
 def _wind_terms(wind: Wind | None, sail_angle):
@@ -204,6 +156,14 @@ class Motorboat(Vehicle):
     def accel_limit(self):
         return self.accel_max
 
+    def apply_limits(self, control, wind):
+        """The thrust saturates at accel_max in norm (its direction is kept)."""
+        a = np.asarray(control, float)
+        norm = float(np.hypot(a[0], a[1]))
+        if norm <= self.accel_max:
+            return a, norm / self.accel_max if math.isfinite(self.accel_max) else 0.0
+        return a * (self.accel_max / norm), norm / self.accel_max
+
     def check_plannable(self, source=None):
         if not math.isfinite(self.accel_max):
             raise ScenarioError("the minimum-time OCP needs bounded thrust: set vehicle.accel_max",
@@ -234,6 +194,7 @@ class Sailboat(Vehicle):
     drag_max: float = 2.0
     sail_half_range_deg: float = 90.0
     kind = "sailboat"
+    sails = True
 
     def __post_init__(self):
         _number(self.drag_max, "vehicle.drag_max", nonnegative=True)
@@ -268,6 +229,17 @@ class Sailboat(Vehicle):
         control[1] = self.drag_max if k % 2 == 0 else 0.0
         return control, f" sail={math.degrees(control[0]):.0f}deg"
 
+    def apply_limits(self, control, wind):
+        """A sail angle outside the range is turned by whole half-turns first: the
+        push W cos(theta - beta)(cos theta, sin theta) is the same at theta + pi, so
+        the sail is set the same way (Listing B.2 leaves the angle unbounded)."""
+        u = np.array(control, float)
+        lo, hi = self.sail_bounds(wind)
+        if not lo <= u[0] <= hi:
+            beta = 0.5 * (lo + hi)
+            u[0] = beta + math.remainder(u[0] - beta, math.pi)
+        return super().apply_limits(u, wind)
+
     def braking_accel(self, direction, relaxation=None):
         # max over the push disk of -w.e is R - c.e; the drag adds D_max along -y
         c = ca.DM(relaxation.center)
@@ -276,7 +248,7 @@ class Sailboat(Vehicle):
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
             return None  # only the full half circle of sail angles is a whole circle of pushes
-        center, radius, sail_angle = _push_circle(wind)
+        center, radius, sail_angle = push_circle(wind)
         W = wind.speed
 
         def dynamics(state, w, current):
@@ -297,6 +269,7 @@ class KinematicSailboat(Vehicle):
     """First-order sailboat of Eq. 3.7: velocity = current + W cos(theta - beta) Psi."""
     sail_half_range_deg: float = 90.0
     kind = "sailboat_kinematic"
+    sails = True
 
     def __post_init__(self):
         _number(self.sail_half_range_deg, "vehicle.sail_half_range_deg", positive=True, hi=180.0)
@@ -321,7 +294,7 @@ class KinematicSailboat(Vehicle):
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
             return None
-        center, radius, sail_angle = _push_circle(wind)
+        center, radius, sail_angle = push_circle(wind)
         W = wind.speed
 
         def dynamics(state, w, current):

@@ -20,7 +20,7 @@ B = np.array([120.0, 200.0])
 L_AB = math.hypot(40.0, 200.0)          # 203.96 m
 
 RUNS = {
-    "motor_straight": (MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false"]),
+    "motor_straight": (MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "vehicle.accel_max=inf"]),
     "motor_saturated": (MOTORBOAT_TOML, None),
     "motor_saturated_u10_bars": (MOTORBOAT_TOML, [
         "stream.u_max=10", "vehicle.accel_max=0.3",

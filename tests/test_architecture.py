@@ -127,7 +127,8 @@ def test_no_private_name_is_imported_from_another_module():
     for name, path in known.items():
         for target, names, line in imports(name, path, known):
             if target.startswith("apf_ocp") and target != name:
-                bad += [f"{path.name}:{line}: from {target} import {n}" for n in names if n.startswith("_")]
+                bad += [f"{path.name}:{line}: from {target} import {n}" for n in names
+                        if n.startswith("_") and not (n.startswith("__") and n.endswith("__"))]  # dunders are public
     assert not bad, "\n".join(bad)
 
 

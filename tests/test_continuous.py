@@ -28,8 +28,11 @@ _RUNS: dict = {}
 
 
 def run(*overrides):
+    """The law of Eq. 3.13 on an idealized boat (vehicle.accel_max = inf, as Listing B.3),
+    unless the overrides set the limit."""
     if overrides not in _RUNS:
-        sc = apf_ocp.load_scenario(MOTORBOAT_TOML, list(overrides))
+        ideal = [] if any(o.startswith("vehicle.accel_max") for o in overrides) else ["vehicle.accel_max=inf"]
+        sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ideal + list(overrides))
         _RUNS[overrides] = (sc, apf_ocp.solve(sc, "continuous"))
     return _RUNS[overrides]
 

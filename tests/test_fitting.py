@@ -55,7 +55,7 @@ def test_rollout_reproduces_the_apf_run(sailboat):
 
 
 def test_rollout_reproduces_the_motorboat_apf_run():
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.saturate=false"])
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.saturate=false", "vehicle.accel_max=inf"])
     r = apf_ocp.solve(sc, "apf")
     assert r.counters["threshold_holds"] == 0
     X = _states(r)
@@ -70,7 +70,7 @@ def test_rollout_reproduces_the_still_water_motorboat_apf_run():
     saturation) and then v stays parallel to -grad phi along A-B, so the threshold holds
     every later step and the boat cruises at 0.2 |AB| = 40.8 m/s (test_apf checks it).
     A rollout of that APF has to do the same."""
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false"])
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "vehicle.accel_max=inf"])
     r = apf_ocp.solve(sc, "apf")
     assert r.counters["threshold_holds"] == r.counters["steps"] - 1
     X = _states(r)
@@ -137,7 +137,7 @@ def _line_mismatch(r, start, goal):
 
 
 def test_motorboat_fit_does_not_make_the_match_worse():
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.saturate=false"])
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.saturate=false", "vehicle.accel_max=inf"])
     ref_y = np.linspace(sc.start[1], sc.goal[1], 11)
     ref_x = np.interp(ref_y, [sc.start[1], sc.goal[1]], [sc.start[0], sc.goal[0]])
     fit = fitting.fit_pseudo_obstacles(sc, ref_x, ref_y, n=3, max_iter=20)

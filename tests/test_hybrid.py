@@ -253,7 +253,7 @@ def test_thesis_formulation_exceeds_the_physical_thrust_bound():
     """Listing B.8 bounds delta-v per step (0.5 m/s) but leaves the step length tf/N free:
     a short step buys any acceleration."""
     sc, r = motor(0, "hybrid.formulation='thesis'", "hybrid.dt=0.1", "hybrid.horizon=1.5",
-                  "hybrid.current_knowledge='none'")
+                  "hybrid.current_knowledge='none'", "vehicle.accel_max=inf")  # the Listing's idealized boat
     a = np.linalg.norm(thrust(r), axis=1)
     assert np.max(a) > 1.5 * A_MAX, np.max(a)
     # and so it crosses faster than any |a| <= 1 boat could (y-motion, with its final speed)

@@ -157,7 +157,7 @@ def test_small_step_does_not_oscillate():
 def test_zero_threshold_disables_the_control_threshold():
     _, r = obstacle_run(False)
     assert r.counters["threshold_holds"] == 0
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "apf.threshold_deg=0"])
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "vehicle.accel_max=inf", "apf.threshold_deg=0"])
     r = apf_ocp.solve(sc, "apf")
     assert r.counters["threshold_holds"] == 0
     # always updating, the thrust keeps acting after the first step
@@ -168,7 +168,7 @@ def test_default_threshold_holds_after_the_first_step_on_a_straight_line():
     """U_max = 0: step 1 sets v = -K grad phi exactly (v = 0 before, no saturation), and
     from then on v stays parallel to -grad phi along the straight line A-B, so the
     1e-5 deg threshold holds every later step."""
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false"])
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "vehicle.accel_max=inf"])
     assert sc.apf.threshold_deg == 1e-5
     r = apf_ocp.solve(sc, "apf")
     assert r.counters["steps"] > 1

@@ -21,7 +21,7 @@ TRAJ = {"t", "x", "y", "vx", "vy"}
 
 CASES = {
     "motorboat": (MOTORBOAT_TOML, None),
-    "motorboat_straight": (MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false"]),
+    "motorboat_straight": (MOTORBOAT_TOML, ["stream.u_max=0", "apf.saturate=false", "vehicle.accel_max=inf"]),
     "sailboat": (SAILBOAT_TOML, None),
     "sailboat_goal_finish": (SAILBOAT_TOML, ["mission.finish='goal'", "mission.t_max=5"]),
 }

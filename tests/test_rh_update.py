@@ -250,4 +250,7 @@ def test_a_users_own_law_runs_through_the_one_loop():
     assert r.t_f == pytest.approx(t, abs=1e-8)
     assert r.final_state["y"] == pytest.approx(line, abs=1e-9)
     assert r.final_state["x"] == pytest.approx(80.0, abs=1e-12)
-    assert r.counters == {} and r.compute.steps == len(r.controls["t"]) - 1
+    # the largest command is the first, |a| = 0.5 against the file's accel_max = 1: never limited
+    assert r.counters["limited_steps"] == 0
+    assert r.counters["max_command_ratio"] == pytest.approx(0.5 / sc.vehicle.accel_max, rel=1e-12)
+    assert r.compute.steps == len(r.controls["t"]) - 1

@@ -50,7 +50,8 @@ def test_parametric_overrides_build_the_right_scenario(u_max, attractive, satura
     # everything else is the file's
     data = load_toml(MOTORBOAT_TOML)
     assert sc.apf.gain == data["apf"]["gain"] and sc.apf.dt == data["apf"]["dt"]
-    assert sc.vehicle.accel_max == data["vehicle"]["accel_max"]
+    # the unsaturated phase is the thesis's idealized boat: no thrust limit in the plant either
+    assert sc.vehicle.accel_max == (data["vehicle"]["accel_max"] if saturate else math.inf)
     assert sc.start == tuple(data["mission"]["start"]) and sc.goal == tuple(data["mission"]["goal"])
     cls = {"gaussian": apf_ocp.potentials.GaussianAttractive, "quadratic": apf_ocp.potentials.QuadraticAttractive}
     assert isinstance(sc.potential().terms[0], cls[attractive])

@@ -148,6 +148,14 @@ class APFGuidance(Law):
         return u
 
 
+    def warnings(self):
+        c = self.counters
+        if c.get("sail_fallback") and c["sail_fallback"] == c["steps"]:
+            return [f"every sail solve fell back ({c['steps']} of {c['steps']} steps): no sail angle realised the "
+                    "commanded delta-v"]
+        return []
+
+
 class SailInversion:
     """Find the sail angle (and drag, when ``apf.use_drag``) that realises a delta-v.
 

@@ -164,9 +164,12 @@ class SoundRH(RHUpdate):
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
 
-        # No bank bounds: a measured state beyond one would make every later plan infeasible.
+        # The banks bound every node: the plant ends a run at a bank, so a measured state is never beyond one.
+        lbx, ubx = [-np.inf] * nx, [np.inf] * nx
+        if scenario.width is not None:
+            lbx[1], ubx[1] = 0.0, scenario.width
         opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
-        self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path,
+        self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
@@ -341,6 +344,13 @@ class HybridGuidance(Law):
         self.iterations += int(rh.solver_stats(warm).get("iter_count", 0))
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+
+    def warnings(self):
+        c = self.counters
+        if c["fallback_steps"]:
+            return [f"the RH update failed or ran over its budget {c['fallback_steps']} of {c['updates']} times; "
+                    "the APF steered instead"]
+        return []
 
     def __call__(self, t, x):
         if not self._plan:

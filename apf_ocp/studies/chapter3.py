@@ -136,8 +136,11 @@ STUDY_T_MAX = 2500.0
 
 
 def parametric_overrides(u_max, attractive, saturate) -> list[str]:
+    """Table 3.3's case; the unsaturated phase is the thesis's idealized boat, whose
+    thrust has no limit (vehicle.accel_max = inf), so the plant does not limit it."""
+    ideal = [] if saturate else ["vehicle.accel_max=inf"]
     return [f"stream.u_max={u_max}", f"apf.attractive={attractive}", f"apf.saturate={str(saturate).lower()}",
-            f"mission.t_max={STUDY_T_MAX}"]
+            f"mission.t_max={STUDY_T_MAX}"] + ideal
 
 
 def parametric_study(log=None) -> dict:
@@ -202,12 +205,16 @@ CONTINUOUS_HISTORY_U_MAX = 5
 
 
 def section_3_5(log=None) -> dict:
-    """Continuous control (Eq. 3.13) on the motorboat over U_max: {u_max: Result}, the
-    Fig. 3.17/3.18 scenario, each run's first thrust [m/s^2] and the rest-to-rest bound [s]
-    of the file's accel_max."""
+    """Continuous control (Eq. 3.13) on the motorboat over U_max: {u_max: Result} on
+    Listing B.3's idealized boat (vehicle.accel_max = inf) and, as ``limited``, on the
+    file's boat, whose plant limits the thrust; the Fig. 3.17/3.18 scenario, each
+    idealized run's first thrust [m/s^2] and the rest-to-rest bound [s] of the file's
+    accel_max."""
     say(log, "Section 3.5: continuous control")
-    runs = {u: solve(thesis_scenario(MOTORBOAT, [f"stream.u_max={u}"]), "continuous") for u in U_MAX_CASES}
+    runs = {u: solve(thesis_scenario(MOTORBOAT, [f"stream.u_max={u}", "vehicle.accel_max=inf"]), "continuous")
+            for u in U_MAX_CASES}
+    limited = {u: solve(thesis_scenario(MOTORBOAT, [f"stream.u_max={u}"]), "continuous") for u in U_MAX_CASES}
     sc = thesis_scenario(MOTORBOAT, [f"stream.u_max={CONTINUOUS_HISTORY_U_MAX}"])
     first = {u: float(np.hypot(r.controls["accel_x"][0], r.controls["accel_y"][0])) for u, r in runs.items()}
-    return {"runs": runs, "scenario": sc, "history_u_max": CONTINUOUS_HISTORY_U_MAX, "first_thrust": first,
-            "bound_s": rest_to_rest_time(sc)}
+    return {"runs": runs, "limited": limited, "scenario": sc, "history_u_max": CONTINUOUS_HISTORY_U_MAX,
+            "first_thrust": first, "bound_s": rest_to_rest_time(sc)}

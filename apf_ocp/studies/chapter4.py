@@ -47,9 +47,10 @@ def table_4_1(quick: bool = False, log=None) -> dict:
 
 #: nodes of Table 4.2's reference OCP
 TABLE_4_2_OCP_NODES = 60
-#: Listing B.8's formulation, as the thesis ran it (planner without the current)
+#: Listing B.8's formulation, as the thesis ran it (planner without the current), on its
+#: idealized boat: the plant does not limit the thrust, so the accelerations it needs show
 THESIS_FORMULATION = ("hybrid.formulation=thesis", "hybrid.dt=0.1", "hybrid.horizon=1.5",
-                      "hybrid.current_knowledge=none")
+                      "hybrid.current_knowledge=none", "vehicle.accel_max=inf")
 #: the APF rows' room (the saturated U_max = 0 run creeps)
 APF_T_MAX = 2500
 
