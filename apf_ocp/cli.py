@@ -210,6 +210,17 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in the exception's chain of causes."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -223,6 +234,9 @@ def main(argv=None) -> int:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # a failure inside a solver or a bug: say so, briefly
+        if _interrupted(exc):  # Ctrl-C inside a CasADi call can surface as a SystemError
+            print("interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if os.environ.get("APF_OCP_DEBUG"):
             raise
         print(f"failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "

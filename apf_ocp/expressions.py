@@ -103,6 +103,8 @@ def describe(node) -> str:
     if isinstance(node, ast.Call):
         if node.keywords:
             return "keyword arguments are not allowed (f(a=1)); pass the arguments in order"
+        if isinstance(node.func, ast.Attribute):
+            return describe(node.func)
         return "only the listed functions can be called, by name: sin(x), not (...)(x)"
     for kinds, problem in _SYNTAX:
         if isinstance(node, kinds):

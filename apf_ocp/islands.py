@@ -101,6 +101,29 @@ class Island:
         return s if 0.0 <= s <= 1.0 else None
 
 
+#: points per interval (the node and evenly spaced ones after it) that the OCP and the
+#: hybrid keep outside every island, and the margin [m] they keep from its shore
+PATH_SAMPLES = 4
+PATH_MARGIN = 0.25
+
+
+def path_constraints(islands, step, samples: int = PATH_SAMPLES, margin: float = PATH_MARGIN):
+    """``state_path(x, u, dt) -> [g <= 0]`` for :class:`~apf_ocp.transcription.MultipleShooting`:
+    the position at the node and at ``samples - 1`` points along the interval (the
+    discrete model ``step`` over fractions of dt) lies outside each island grown by
+    ``margin``, so the plan's path between nodes stays outside too (the check in
+    tests/test_islands.py re-simulates plans at 0.01 s)."""
+    def state_path(x, u, dt):
+        g = []
+        for j in range(samples):
+            p = x[:2] if j == 0 else step(x, u, dt * j / samples)[:2]
+            for island in islands:
+                grown = (1.0 + margin / island.size) ** 2
+                g.append(grown - island.level(p))
+        return g
+    return state_path if islands else None
+
+
 def check_outside(islands, point, key) -> None:
     """Raise ScenarioError when ``point`` lies inside any island."""
     for i, island in enumerate(islands):

@@ -21,14 +21,17 @@ import numpy as np
 from .checks import integer
 from .discretization import step_function, thesis_step
 from .errors import ScenarioError
+from .islands import path_constraints
 from .initial_guess import apf_guess, guesses, interpolate_solution, rollout
 from .model import Model, compile_model
 from .results import Result
-from .simulate import build_result, goal_state, initial_state
+from .simulate import ENDINGS, Law, build_result, goal_state, initial_state, simulate
 from .transcription import MultipleShooting, Solution
 
 #: RK4 substeps per interval for the open-loop check on the true plant
 CHECK_SUBSTEPS = 50
+#: holds per interval when the propagated OCP plays its plan on the plant (7 x 8 RK4 substeps)
+PROPAGATE_SPLIT = 7
 
 
 @dataclass
@@ -98,7 +101,8 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
         lbx[1], ubx[1] = 0.0, scenario.width
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
-                           tol=settings.tol, free_terminal=(0,) if settings.free_final_x else ())
+                           tol=settings.tol, free_terminal=(0,) if settings.free_final_x else (),
+                           state_path=path_constraints(scenario.islands, step))
     return OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic, settings, relaxation)
 
 
@@ -273,10 +277,15 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
             message = message or (f"solver: {best.return_status}; on the true plant the plan ends "
                                   f"{check['position_error']:.2f} m from the goal (the thesis discretization's model "
                                   "is not the stream)")
-        else:
-            t, states = _clip_at_line(sc, t, truth)
-    n_ctrl = len(best.controls)
-    control_t = np.linspace(0.0, best.t_f, n_ctrl + 1)
+    controls, control_t = best.controls, np.linspace(0.0, best.t_f, len(best.controls) + 1)
+    ended = "plan"
+    if not (knows == 1.0 or settings.discretization == "thesis"):
+        # the propagated OCP: the plan's controls open loop on the true plant, which ends the run at
+        # the finish line, a bank or an island
+        roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
+        t, states, controls, control_t, ended = roll.t, roll.states, roll.controls, roll.t, roll.ended
+        if ended in ENDINGS:
+            status, message = None, roll.detail
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
              "starts": [{"guess": s.extra.get("guess", "given"), "t_f": s.t_f, "success": s.success,
@@ -284,10 +293,10 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
                         for s in sols],
              "solver": settings.solver}
     solve_s = sum(s.solve_s for s in sols)
-    res = build_result("ocp", model, t, states, best.controls, control_t,
+    res = build_result("ocp", model, t, states, controls, control_t,
                        build_s=problem.build_s + seed_build_s(problem),
                        solve_s=solve_s, step_times=[], iterations=sum(s.iterations for s in sols),
-                       ended="plan", settings={"ocp": asdict(settings)}, extra=extra, status=status,
+                       ended=ended, settings={"ocp": asdict(settings)}, extra=extra, status=status,
                        message=message)
     res.compute.steps = len(sols)
     res.compute.per_step_median_s = float(np.median([s.solve_s for s in sols]))
@@ -295,20 +304,16 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     return res
 
 
-def _clip_at_line(sc, t, states):
-    """End an open-loop trajectory where it first reaches the finish line."""
-    if sc.mission.finish != "line":
-        return t, states
-    gy = sc.goal[1]
-    sign = 1.0 if gy >= sc.start[1] else -1.0
-    for k in range(1, len(states)):
-        if sign * (states[k][1] - gy) >= 0:
-            y0, y1 = states[k - 1][1], states[k][1]
-            s = 1.0 if y1 == y0 else (gy - y0) / (y1 - y0)
-            s = min(max(s, 0.0), 1.0)
-            st = states[:k + 1].copy()
-            st[-1] = states[k - 1] + s * (states[k] - states[k - 1])
-            tt = t[:k + 1].copy()
-            tt[-1] = t[k - 1] + s * (t[k] - t[k - 1])
-            return tt, st
-    return t, states
+class OpenLoop(Law):
+    """Piecewise-constant controls played open loop, each interval of ``interval`` [s]
+    in ``split`` holds (so the plant integrates it with split x RK4_SUBSTEPS steps)."""
+
+    def __init__(self, controls, interval: float, split: int = 1):
+        self.controls, self.split = np.asarray(controls, float), split
+        self.hold = interval / split
+        self.calls = 0
+
+    def __call__(self, t, x):
+        k = min(self.calls // self.split, len(self.controls) - 1)
+        self.calls += 1
+        return self.controls[k]

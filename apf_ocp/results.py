@@ -120,6 +120,9 @@ class Result:
         miss = check.get("position_error") if isinstance(check, dict) else None
         if not self.converged and isinstance(miss, (int, float)):
             head += f"; the plan re-simulated on the true plant ends {f(miss)} m from the goal"
+        knows = self.settings.get("ocp", {}).get("knows_current") if isinstance(self.settings, dict) else None
+        if not self.converged and isinstance(miss, (int, float)) and knows in (True, "full", 1.0):
+            # with full knowledge the trajectory is the plan: its end is no measure of success
             where = (f"the plan's own end {f(self.position_error)} m from the goal "
                      f"(x-distance {f(self.x_distance_from_goal)} m)")
         else:

@@ -129,7 +129,7 @@ class APFSettings:
     escape: bool = False
     escape_speed: float = 1.0
     island_weight: float = 1.0
-    island_range: float = 10.0
+    island_range: float = 30.0
 
     def __post_init__(self):
         _store(self,

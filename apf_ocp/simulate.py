@@ -226,6 +226,7 @@ def _end_on_line(model, ts, xs, u, goal_y):
     if f0 * f1 >= 0:
         return
     h, xs[-1] = root_in_step(model.step, x0, u, 0.0, dt, lambda xx: xx[1] - goal_y, f0, f1)
+    xs[-1][1] = goal_y  # the root holds to 1e-12 m: on the line, not a rounding error past it (or past a bank)
     ts[-1] = ts[-2] + h
 
 

@@ -65,7 +65,9 @@ class MultipleShooting:
 
     ``step(x, u, dt) -> x_next`` is the discrete model (a CasADi Function);
     ``lbu``/``ubu`` box the controls, ``lbx``/``ubx`` the states (banks),
-    ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm).
+    ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm), and
+    ``state_path(x_k, u_k, dt)`` inequalities of a stage's state, control and
+    interval length (islands at the node and along the interval).
     The final time is a variable in [t_min, t_max], or the constant
     ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
@@ -76,7 +78,7 @@ class MultipleShooting:
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
-                 free_terminal=(), stage_cost=None):
+                 free_terminal=(), stage_cost=None, state_path=None):
         if terminal not in ("fixed", "free"):
             raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         tic = time.perf_counter()
@@ -105,6 +107,12 @@ class MultipleShooting:
         else:
             stage = step(z_sym, u_sym, self.fixed_time / N)
         stage_fn = ca.Function("stage", [z_sym, u_sym], [stage])
+        state_path_fn = None
+        if state_path is not None:
+            dt_sym = z_sym[nx] / N if self.fixed_time is None else self.fixed_time / N
+            gs = state_path(z_sym[:nx], u_sym, dt_sym)
+            if gs:
+                state_path_fn = ca.Function("state_path", [z_sym, u_sym], [ca.vertcat(*gs)])
         w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
         self._z_index, self._u_index, self._g_stage = [], [], []
 
@@ -131,6 +139,9 @@ class MultipleShooting:
             add_g(Z[k + 1] - stage_fn(Z[k], U[k]), [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
             if path_fn is not None:
                 gk = path_fn(U[k])
+                add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
+            if state_path_fn is not None:
+                gk = state_path_fn(Z[k], U[k])
                 add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
             self._g_stage.append(range(first, len(lbg)))
         xN = Z[N][:nx]

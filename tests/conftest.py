@@ -103,3 +103,26 @@ def model_controls(scenario, result) -> np.ndarray:
         rows[:, names.index("sail_angle_deg")] = np.radians(rows[:, names.index("sail_angle_deg")])
     assert [n.replace("_deg", "") for n in names] == list(scenario.vehicle.controls)
     return rows
+
+
+# --------------------------------------------------------------- no trajectory leaves the river
+
+def _river_checked(metrics):
+    """Every Result is built from metrics(model, states, ...): check there, for every run of
+    every test, that no trajectory point lies outside the river [0, width]."""
+    def checked(model, states, controls, t):
+        width = model.scenario.width
+        if width is not None and len(states):
+            ys = np.asarray(states)[:, 1]
+            assert ys.min() >= 0.0 and ys.max() <= width, (
+                f"{model.scenario.name}: a trajectory leaves the river: y in [{ys.min()!r}, {ys.max()!r}], "
+                f"width {width!r}")
+        return metrics(model, states, controls, t)
+    checked.wrapped = metrics
+    return checked
+
+
+import apf_ocp.simulate as _simulate  # noqa: E402
+
+if not hasattr(_simulate.metrics, "wrapped"):
+    _simulate.metrics = _river_checked(_simulate.metrics)

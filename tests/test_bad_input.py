@@ -216,7 +216,7 @@ def test_solve_takes_settings_fields_as_keywords(motor):
     assert o.settings == p.settings and o.settings["ocp"]["nodes"] == 12
     assert o.t_f == pytest.approx(p.t_f, rel=1e-9) and len(o.extra["starts"]) == 1
     seen = []
-    solve(motor, "continuous", dt=0.2, progress=lambda t, t_max: seen.append(t))
+    solve(motor, "apf", dt=0.2, progress=lambda t, t_max: seen.append(t))
     assert seen and seen[0] < 1.0
 
 
@@ -369,3 +369,18 @@ def test_a_failure_inside_a_solver_is_one_line_unless_debugging(monkeypatch, cap
     monkeypatch.setenv("APF_OCP_DEBUG", "1")
     with pytest.raises(RuntimeError):
         cli.main(["solve", MOTOR, "--quiet"])
+
+
+def test_ctrl_c_inside_a_casadi_call_still_exits_130(monkeypatch, capsys):
+    """A KeyboardInterrupt raised inside a CasADi call may reach Python as a
+    SystemError ("returned a result with an exception set") caused by it."""
+    import apf_ocp.api
+
+    def wrapped(*a, **k):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("DM.__array__ returned a result with an exception set") from exc
+    monkeypatch.setattr(apf_ocp.api, "solve", wrapped)
+    assert cli.main(["solve", MOTOR, "--quiet"]) == cli.EXIT_INTERRUPTED
+    assert "interrupted" in capsys.readouterr().err

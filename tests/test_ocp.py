@@ -30,7 +30,7 @@ import apf_ocp
 from apf_ocp.cli import main
 from apf_ocp.fields import Wind
 from apf_ocp.model import compile_model
-from apf_ocp.ocp import build_ocp, guesses, relaxed_problem, solve_problem
+from apf_ocp.ocp import PROPAGATE_SPLIT, build_ocp, guesses, relaxed_problem, solve_problem
 from apf_ocp.vehicles import HeadingBoat, Sailboat
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML, integrate_tight
@@ -291,21 +291,24 @@ def test_propagated_ocp_plans_without_the_current(no_current_optimum):
     assert plan["t_f"] == pytest.approx(no_current_optimum.t_f, abs=1e-6)
     # the plan itself goes to B
     assert plan["x"][-1] == pytest.approx(B[0], abs=1e-6) and plan["y"][-1] == pytest.approx(B[1], abs=1e-6)
-    # what is reported is the plan applied open loop in the true stream: it reaches the
-    # far bank (the current is along x, so y follows the plan) well downstream of B
-    assert res.trajectory["y"][-1] == pytest.approx(200.0, abs=1e-6)
+    # what is reported is the plan applied open loop in the true stream, on the plant, which
+    # ends the run by the closed loop's finish rule: the far bank (within finish_tol), well
+    # downstream of B (the current is along x, so y follows the plan)
+    assert 200.0 - sc.mission.finish_tol <= res.trajectory["y"][-1] <= 200.0
     assert res.trajectory["x"][-1] > 150.0
     assert res.status == "not_converged"
-    # the open-loop propagation, redone with the tight integrator on the true plant
+    # the reported run, redone with the tight integrator over its own control grid
     t, u = piecewise_controls(res)
-    dt = plan["t_f"] / len(u)
     model = compile_model(sc)
     x = np.array([80.0, 0.0, 0.0, 0.0])
-    for row in u:
-        x = integrate_tight(model, x, row, dt)
-    assert x[1] == pytest.approx(200.0, abs=1e-6)
-    assert res.trajectory["x"][-1] == pytest.approx(x[0], abs=1e-4)
-    np.testing.assert_allclose(d["open_loop_check"]["final_state"], x, rtol=0, atol=1e-4)
+    for k, row in enumerate(u):
+        x = integrate_tight(model, x, row, t[k + 1] - t[k])
+    assert x[0] == pytest.approx(res.trajectory["x"][-1], abs=1e-6)
+    assert x[1] == pytest.approx(res.trajectory["y"][-1], abs=1e-6)
+    # the reported controls are the plan's, each interval played in PROPAGATE_SPLIT holds
+    assert np.all(np.diff(t)[:-1] == pytest.approx(plan["t_f"] / len(plan["x"][1:]) / PROPAGATE_SPLIT, rel=1e-9))
+    # the open-loop check plays the whole plan: it ends on the far bank's line, y = 200
+    assert d["open_loop_check"]["final_state"][1] == pytest.approx(200.0, abs=1e-4)
 
 
 def test_build_ocp_override_plans_like_the_file_override():

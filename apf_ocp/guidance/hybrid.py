@@ -46,6 +46,7 @@ import numpy as np
 from ..discretization import parabolic_part, parabolic_stream_step, step_function
 from ..errors import ScenarioError
 from ..initial_guess import apf_plan_guess
+from ..islands import path_constraints
 from ..model import compile_model
 from ..simulate import Law, run_law
 from ..transcription import MultipleShooting
@@ -170,6 +171,7 @@ class SoundRH(RHUpdate):
             lbx[1], ubx[1] = 0.0, scenario.width
         opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
+                                    state_path=path_constraints(scenario.islands, step),
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
