@@ -13,7 +13,7 @@ import sys
 import tempfile
 import time
 
-from .errors import ScenarioError
+from .errors import ScenarioError, caused_by_interrupt
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
@@ -210,17 +210,6 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
-def _interrupted(exc: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is in the exception's chain of causes."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
-
-
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -234,7 +223,7 @@ def main(argv=None) -> int:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # a failure inside a solver or a bug: say so, briefly
-        if _interrupted(exc):  # Ctrl-C inside a CasADi call can surface as a SystemError
+        if caused_by_interrupt(exc):  # Ctrl-C inside a CasADi call can surface as a SystemError
             print("interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         if os.environ.get("APF_OCP_DEBUG"):

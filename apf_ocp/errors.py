@@ -26,3 +26,15 @@ class ScenarioError(ValueError):
         if prefix:
             key = f"{prefix}.{key}" if key else prefix
         return ScenarioError(self.problem, key, self.source or source)
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in the exception's chain of causes (Ctrl-C inside a
+    CasADi call can surface as a SystemError)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

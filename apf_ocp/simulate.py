@@ -9,6 +9,8 @@ the finish line, at the goal (within goal_tol, at most speed_tol), at
 """
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -16,7 +18,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .contact import BANK_TOL, first_contact, root_in_step
-from .errors import ScenarioError
+from .errors import ScenarioError, caused_by_interrupt
 from .model import Model
 from .results import Compute, Result
 
@@ -127,10 +129,13 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     roll = Rollout(np.zeros(0), np.zeros(0), np.zeros(0), "t_max")
     ts, xs, us, cmd = [0.0], [np.asarray(x0, float)], [], []
     x, t = xs[0], 0.0
+    stop = _CtrlC()
     try:
         for k in range(MAX_STEPS):
             if t >= t_max - 1e-9:
                 break
+            if stop.pressed:
+                raise KeyboardInterrupt
             tic = time.perf_counter()
             command = np.asarray(law(t, x), float).ravel()
             roll.step_times.append(time.perf_counter() - tic)
@@ -181,13 +186,36 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
                     break
         else:
             roll.ended = "step_cap"
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:  # Ctrl-C; inside CasADi it can come as a SystemError
+        if not caused_by_interrupt(exc):
+            raise
         roll.ended, roll.detail = "interrupted", f"interrupted at t = {t:.4g} s"
+    finally:
+        stop.restore()
     if cmd and len(cmd) == len(us) and all(c is not None for c in cmd):
         roll.commanded_positions = np.array(cmd, float)
     roll.t, roll.states = np.array(ts), np.array(xs)
     roll.controls = np.array(us).reshape(len(us), model.nu)
     return roll
+
+
+class _CtrlC:
+    """While a run lasts, Ctrl-C (SIGINT) only sets a flag that the loop reads between
+    steps: CasADi's own signal checks could otherwise swallow the KeyboardInterrupt or
+    turn it into a SystemError mid-call.  Outside the main thread nothing changes."""
+
+    def __init__(self):
+        self.pressed, self._previous = False, None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._press)
+
+    def _press(self, signum, frame):
+        self.pressed = True
+
+    def restore(self):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _contact_state(model, x, u, dt, substeps, contact):

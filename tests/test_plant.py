@@ -263,3 +263,24 @@ def test_statuses_are_the_documented_ones():
     text = (ROOT / "docs" / "api.md").read_text()
     for status in STATUSES:
         assert f"`{status}`" in text, status
+
+
+def test_ctrl_c_from_outside_saves_the_partial_run_and_exits_130(tmp_path):
+    """A real SIGINT to `apf-ocp solve`: exit 130, the run so far in --json as interrupted."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "partial.json"
+    proc = subprocess.Popen([sys.executable, "-m", "apf_ocp", "solve", str(MOTORBOAT_TOML), "--method", "apf",
+                             "--set", "stream.u_max=0", "--set", "mission.t_max=2500", "--set", "apf.dt=0.01",
+                             "--json", str(out), "--quiet"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # imports and the first steps; the run itself takes far longer
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted at t = " in err
+    d = json.loads(out.read_text())
+    assert d["status"] == "interrupted" and 0 < d["t_f"] < 2500
+    assert len(d["trajectory"]["t"]) == len(d["controls"]["t"])
