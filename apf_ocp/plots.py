@@ -30,6 +30,16 @@ def _domain(scenario, results, margin=0.08):
     return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - my, max(ys) + my)
 
 
+def _draw_world(ax, scenario):
+    """The islands, filled, with one legend entry."""
+    a = np.linspace(0.0, 2.0 * np.pi, 120)
+    for i, island in enumerate(scenario.islands):
+        unit = np.c_[np.cos(a), np.sin(a)]
+        shore = unit @ np.linalg.inv(island.matrix).T + np.asarray(island.center)
+        ax.fill(shore[:, 0], shore[:, 1], color="sandybrown", alpha=0.8, zorder=3,
+                label="island" if i == 0 else None)
+
+
 def plot_trajectories(scenario, results, path, title=None, markers=None, labels=None):
     """Two panels: speed of the current |U| with the trajectories, and the guidance
     potential phi with the trajectories.  ``results`` is a list of Results."""
@@ -57,6 +67,7 @@ def plot_trajectories(scenario, results, path, title=None, markers=None, labels=
                 ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
         ax.plot(*scenario.start, "gs", label="start A")
         ax.plot(*scenario.goal, "r*", ms=10, label="goal B")
+        _draw_world(ax, scenario)
         for obstacle in scenario.obstacles:
             if hasattr(obstacle, "radius"):
                 a = np.linspace(0, 2 * np.pi, 100)
@@ -98,6 +109,7 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
                 ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
         ax.plot(*scenario.start, "gs")
         ax.plot(*scenario.goal, "r*", ms=10)
+        _draw_world(ax, scenario)
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
