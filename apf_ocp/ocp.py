@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .checks import integer
+from .contact import first_contact
 from .discretization import step_function, thesis_step
 from .errors import ScenarioError
 from .islands import path_constraints
@@ -279,6 +280,16 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
                                   "is not the stream)")
     controls, control_t = best.controls, np.linspace(0.0, best.t_f, len(best.controls) + 1)
     ended = "plan"
+    contact = first_contact(sc, np.asarray(states)[:, :2].T)  # a plan that leaves the river (ocp.banks = false)
+    if contact is not None and states is best.states:
+        k, s = contact.segment, contact.fraction
+        end = states[k] + s * (states[k + 1] - states[k])
+        if contact.kind == "bank":
+            end[1] = contact.bank_y
+        states, t = np.vstack([states[:k + 1], end]), np.append(t[:k + 1], t[k] + s * (t[k + 1] - t[k]))
+        controls, control_t = controls[:k + 1], t
+        status = "hit_bank" if contact.kind == "bank" else "collision"
+        message = f"the plan reaches {'a bank' if contact.kind == 'bank' else 'an island'} at t = {t[-1]:.3f} s"
     if not (knows == 1.0 or settings.discretization == "thesis"):
         # the propagated OCP: the plan's controls open loop on the true plant, which ends the run at
         # the finish line, a bank or an island
