@@ -26,7 +26,7 @@ from .islands import path_constraints
 from .initial_guess import apf_guess, guesses, interpolate_solution, rollout
 from .model import Model, compile_model
 from .results import Result
-from .simulate import ENDINGS, Law, build_result, goal_state, initial_state, simulate
+from .simulate import ENDINGS, Law, build_result, check_current, goal_state, initial_state, simulate
 from .transcription import MultipleShooting, Solution
 
 #: RK4 substeps per interval for the open-loop check on the true plant
@@ -77,6 +77,8 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
     planner = compile_model(scenario, knowledge_scale=scale)
     vehicle = scenario.vehicle
     vehicle.check_plannable(scenario.source)
+    line = np.linspace(scenario.start, scenario.goal, 21).T  # a current that is not finite there is bad input
+    check_current(model, line, "on the straight line from the start to the goal")
     nx = len(vehicle.states)
     relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
     if relaxed and relaxation is None:

@@ -126,6 +126,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     if t_max / law.hold > MAX_STEPS:
         raise ScenarioError(f"t_max / dt = {t_max / law.hold:.3g} steps is more than the {MAX_STEPS:.0e} a run "
                             "may take", "mission.t_max", scenario.source)
+    check_current(model, np.asarray(x0, float)[:2, None], "the start")
     roll = Rollout(np.zeros(0), np.zeros(0), np.zeros(0), "t_max")
     ts, xs, us, cmd = [0.0], [np.asarray(x0, float)], [], []
     x, t = xs[0], 0.0
@@ -146,6 +147,8 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
             x_next, positions = (np.asarray(v) for v in model.step_path(x, u, dt))
             x_next = x_next.ravel()
             speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x_next, u)).ravel()))
+            if not np.all(np.isfinite(x_next)):  # a current that is not finite here is bad input
+                check_current(model, np.c_[x[:2], positions], f"where the run goes at t = {t:.4g} s")
             if not (np.all(np.isfinite(x_next)) and speed <= mission.max_speed):
                 roll.ended = "diverged"
                 roll.detail = (f"the state became non-finite at t = {t + dt:.4g} s" if not np.isfinite(speed)
@@ -197,6 +200,22 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     roll.t, roll.states = np.array(ts), np.array(xs)
     roll.controls = np.array(us).reshape(len(us), model.nu)
     return roll
+
+
+def check_current(model: Model, points, where: str) -> None:
+    """Raise ScenarioError, naming the current's key and the point, where the true current
+    is not finite at one of ``points`` (2 x n) [m] (e.g. u = "1/(x-80)" at x = 80)."""
+    P = np.asarray(points, float)
+    for p in P.T:
+        if not np.all(np.isfinite(p)):
+            continue
+        uv = np.asarray(model.current(p)).ravel()
+        if not np.all(np.isfinite(uv)):
+            sc = model.scenario
+            expression = any(type(f).__name__ == "ExpressionField" for f in getattr(sc.current, "parts", (sc.current,)))
+            key = ("stream.u" if not np.isfinite(uv[0]) else "stream.v") if expression else "current"
+            raise ScenarioError(f"the current is {uv[0]:g}, {uv[1]:g} (not finite) at ({p[0]:.6g}, {p[1]:.6g}) m, "
+                                f"{where}", key, sc.source)
 
 
 class _CtrlC:

@@ -284,3 +284,25 @@ def test_ctrl_c_from_outside_saves_the_partial_run_and_exits_130(tmp_path):
     d = json.loads(out.read_text())
     assert d["status"] == "interrupted" and 0 < d["t_f"] < 2500
     assert len(d["trajectory"]["t"]) == len(d["controls"]["t"])
+
+
+@pytest.mark.parametrize("u, method, where", [("log(x-1000)", "apf", "(70, 0)"), ("1/(x-80)", "ocp", "(80, 25)")])
+def test_a_current_that_is_not_finite_where_the_run_goes_is_bad_input(tmp_path, u, method, where):
+    from apf_ocp.cli import main
+    path = tmp_path / "nonfinite.toml"
+    path.write_text(f'''name = "nonfinite"
+[stream]
+profile = "expression"
+u = "{u}"
+[vehicle]
+type = "motorboat"
+accel_max = 1.0
+[mission]
+start = [70.0, 0.0]
+goal = [90.0, 50.0]
+''')
+    with pytest.raises(ScenarioError) as info:
+        apf_ocp.solve(path, method)
+    assert info.value.key == "stream.u" and where in info.value.problem
+    assert main(["solve", str(path), "--method", method, "--quiet", "--json", str(tmp_path / "r.json")]) == 2
+    assert not (tmp_path / "r.json").exists()
