@@ -212,7 +212,7 @@ class OCPSettings:
                initial_guess=choice(self.initial_guess, "ocp.initial_guess", INITIAL_GUESSES),
                banks=boolean(self.banks, "ocp.banks"),
                t_f_guess=number(self.t_f_guess, "ocp.t_f_guess", nonnegative=True),
-               t_f_max=number(self.t_f_max, "ocp.t_f_max", positive=True),
+               t_f_max=number(self.t_f_max, "ocp.t_f_max", positive=True, lo=1e-3),  # t_f >= 1e-3 in the NLP
                max_iter=integer(self.max_iter, "ocp.max_iter", lo=1, hi=100000),
                tol=number(self.tol, "ocp.tol", positive=True, hi=1.0),
                free_final_x=boolean(self.free_final_x, "ocp.free_final_x"))

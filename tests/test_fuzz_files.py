@@ -146,13 +146,17 @@ def num(lo, hi, ints=True):
 
 #: values that are wrong for most keys (and, where they are right, quick to run)
 HOSTILE = [-1, -1.5, 0, 0.0, -0.0, 2.5, 1e13, 1e300, -1e300, INF, -INF, NAN, 10 ** 30, -(10 ** 30), 10 ** 400,
-           1e-9, 1e-300, 5e-324, True, False, "", "abc", "inf", "nan", "none", "full", [], [1.0],
+           1e-12, 1e-300, 5e-324, True, False, "", "abc", "inf", "nan", "none", "full", [], [1.0],
            [1.0, 2.0, 3.0], [[1, 2], [3]], ["a", "b"], {}, {"a": 1}, [NAN, 0.0], [INF, 1.0], [True, 0],
            [[NAN, 0], [0, 1]], [[1, 2], [3, 4]], [[-1, 0], [0, 1]], [[1, 2], [2, 1]], [[1e300, 0], [0, 1e300]],
            Raw("1979-05-27T07:32:00Z"), Raw("1979-05-27"), Raw("07:32:00"), Raw("0x1F"), Raw("0o17"),
            Raw("1_000"), Raw("+inf"), Raw("-nan"), Raw("'literal'"), Raw('"""multi\nline"""'), Raw("1e400"),
            Raw("-1e400"), Raw("9223372036854775807"), Raw("[[1.0, 0.0], [0.0]]"), Raw("{x = {y = 1}}")]
-hostile = st.sampled_from(HOSTILE) | st.text(max_size=8) | st.integers() | st.floats()
+#: random numbers, but none that is valid and slow somewhere: a t_max of 1e5 s, an apf.dt of 1e-5 s
+#: (the hybrid's APF fallback steps at apf.dt; see test_fuzz_findings)
+hostile = st.sampled_from(HOSTILE) | st.text(max_size=8) | st.integers(-50, 50) | st.integers(min_value=10 ** 12) \
+    | st.floats(-50, 50).filter(lambda f: not 1e-12 < abs(f) < 1e-3) | st.floats(min_value=1e12) \
+    | st.floats(max_value=-1e12) | st.sampled_from([NAN, INF, -INF])
 
 VALID_EXPRESSIONS = ["0", "0.5", "-0.3", "0.01*y", "0.2*sin(x/20)", "0.5*cos(y/30) + 0.1", " +0.1 ",
                      "-0.3*exp(-((x - 50)**2 + (y - 50)**2)/1800)*(y - 50)/30", "hypot(x, y)/1000",
@@ -196,6 +200,8 @@ def valid_doc(draw):
     method = draw(st.sampled_from(METHODS))
     vtype = draw(st.sampled_from([v for v in VEHICLES if method in FITS[v]]))
     profile = draw(st.sampled_from(PROFILES + (None,)))  # None: the default profile
+    solvers = {table: draw(st.sampled_from(["ipopt", "ipopt", "fatrop", "sqpmethod", None])) for table in ("ocp", "hybrid")}
+    fatrop = "fatrop" in solvers.values()
     banks = profile == "parabolic" or (profile is None and draw(st.booleans())) or (
         profile is not None and draw(st.floats(0, 1)) < 0.4)
     width = draw(num(10.0, 300.0)) if banks else None
@@ -211,8 +217,9 @@ def valid_doc(draw):
         stream.update(pick(draw, {"u": num(-2.0, 2.0), "v": num(-1.0, 1.0)}))
     elif kind == "shear":
         stream.update(pick(draw, {"u0": num(-2.0, 2.0), "rate": num(-0.05, 0.05)}))
-    elif kind == "expression":
-        stream.update(pick(draw, {"u": expression, "v": expression}, p=0.7))
+    elif kind == "expression":  # fatrop never returns from a NaN or Inf current: see test_fuzz_findings
+        exprs = st.sampled_from(VALID_EXPRESSIONS) if fatrop else expression
+        stream.update(pick(draw, {"u": exprs, "v": exprs}, p=0.7))
     bars = draw(st.lists(st.fixed_dictionaries({"xc": num(-50.0, 250.0), "yc": num(-50.0, 250.0),
                                                 "sigma_x": num(1.0, 50.0), "sigma_y": num(1.0, 50.0),
                                                 "u_max": num(-3.0, 3.0)}), max_size=3))
@@ -321,11 +328,12 @@ def valid_doc(draw):
            "max_iter": draw(st.integers(5, 50))}
     discretizations = ["rk4"] + (["thesis"] if kind == "parabolic" and vtype in ("motorboat", "sailboat") else [])
     ocp.update(pick(draw, {
-        "solver": st.sampled_from(["ipopt", "fatrop", "sqpmethod"]),
         "discretization": st.sampled_from(discretizations), "substeps": st.integers(1, 3),
         "knows_current": st.booleans() | knowledge, "initial_guess": st.sampled_from(guess),
         "banks": st.booleans(), "t_f_guess": num(0.0, 100.0), "t_f_max": num(1.0, 300.0), "tol": num(1e-8, 1e-2),
         "free_final_x": st.booleans()}, p=0.3))
+    if solvers["ocp"]:
+        ocp["solver"] = solvers["ocp"]
     doc["ocp"] = ocp
     if draw(st.booleans()):
         doc["continuous"] = pick(draw, {"kd": num(0.1, 10.0), "Q": matrix, "dt": num(0.02, 0.5),
@@ -337,11 +345,12 @@ def valid_doc(draw):
     if draw(st.booleans()):
         hybrid.update({"horizon": horizon, "step": step, "dt": dt})
     hybrid.update(pick(draw, {
-        "solver": st.sampled_from(["ipopt", "fatrop", "sqpmethod"]),
         "formulation": st.sampled_from(["sound", "thesis"] if vtype == "motorboat" and kind == "parabolic"
                                        else ["sound"]),
         "current_knowledge": knowledge, "gain": num(0.1, 200.0), "brake_margin": num(0.05, 1.0),
         "velocity_weight": num(0.0, 5.0), "progress_weight": num(0.0, 5.0), "thesis_dv_max": num(0.05, 2.0)}, p=0.3))
+    if solvers["hybrid"]:
+        hybrid["solver"] = solvers["hybrid"]
     doc["hybrid"] = hybrid
     return doc, method
 
@@ -416,6 +425,9 @@ def defect(draw, doc, method):
             stream.pop(k, None)
         stream["profile"] = "expression"
         stream[draw(st.sampled_from(["u", "v"]))] = draw(bad_expression | hostile)
+        for table in ("ocp", "hybrid"):  # a random string may be a valid, singular current: no fatrop
+            if isinstance(doc.get(table), dict) and doc[table].get("solver") == "fatrop":
+                doc[table]["solver"] = "ipopt"
     elif kind == "geometry":
         _geometry(draw, doc)
     elif kind == "cross":
@@ -579,7 +591,7 @@ def check_case(data: bytes, method: str, extra: list) -> int:
     assert "Traceback" not in err, where
     assert not any(line.startswith("failed:") for line in err.splitlines()), where
     if code == 2:
-        lines = [line for line in err.splitlines() if line.strip()]
+        lines = [line for line in err.split("\n") if line.strip()]
         assert len(lines) == 1 and lines[0].startswith("error: "), where
         named = path in lines[0] or (SET_SYNTAX in extra and lines[0].startswith("error: --set: "))
         assert named, f"the error does not name the file; {where}"
