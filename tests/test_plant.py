@@ -306,3 +306,10 @@ goal = [90.0, 50.0]
     assert info.value.key == "stream.u" and where in info.value.problem
     assert main(["solve", str(path), "--method", method, "--quiet", "--json", str(tmp_path / "r.json")]) == 2
     assert not (tmp_path / "r.json").exists()
+
+
+def test_a_hybrid_whose_apf_fallback_cannot_finish_is_bad_input():
+    """Found by the fuzzed files: apf.dt = 1e-8 made one fallback 5e7 APF steps long."""
+    with pytest.raises(ScenarioError) as info:
+        apf_ocp.solve(apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.dt=1e-8"]), "hybrid")
+    assert info.value.key == "apf.dt" and "at most" in info.value.problem

@@ -48,7 +48,7 @@ from ..errors import ScenarioError
 from ..initial_guess import apf_plan_guess
 from ..islands import path_constraints
 from ..model import compile_model
-from ..simulate import Law, run_law
+from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Motorboat, Sailboat
 from .apf import APFGuidance
@@ -56,6 +56,8 @@ from .apf import APFGuidance
 #: the RH update's own success test: primal violation and |grad L|_inf at the returned point
 KKT_PRIMAL_TOL = 1e-5
 KKT_DUAL_TOL = 1e-3
+#: the most APF steps one fallback may take (hybrid.step / apf.dt)
+MAX_FALLBACK_STEPS = 1e5
 
 
 def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
@@ -305,6 +307,12 @@ class HybridGuidance(Law):
         tic = time.perf_counter()
         if not scenario.vehicle.has_velocity_state:
             raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
+        fallback_steps = scenario.hybrid.step / scenario.apf.dt
+        if fallback_steps > MAX_FALLBACK_STEPS or scenario.mission.t_max / scenario.apf.dt > MAX_STEPS:
+            raise ScenarioError(f"the APF fallback would take {fallback_steps:.3g} steps of apf.dt = "
+                                f"{scenario.apf.dt:g} s per hybrid step (at most {MAX_FALLBACK_STEPS:g}) and "
+                                f"{scenario.mission.t_max / scenario.apf.dt:.3g} in a run (at most {MAX_STEPS:.0e})",
+                                "apf.dt", scenario.source)
         self.plant = compile_model(scenario)
         self.apf = APFGuidance(self.plant)
         self.rh = ThesisRH(scenario) if scenario.hybrid.formulation == "thesis" else SoundRH(scenario)
