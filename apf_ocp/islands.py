@@ -26,6 +26,10 @@ from .checks import number, vector2
 from .errors import ScenarioError
 
 
+#: the smallest semi-axis [m]: below it an island is no obstacle, and its level function overflows
+MIN_SIZE = 1e-6
+
+
 @dataclass(frozen=True)
 class Island:
     """A circle (``radius`` [m]) or an ellipse (``semi_axes`` = (a, b) [m] along its
@@ -41,15 +45,15 @@ class Island:
         if (self.radius is None) == (self.semi_axes is None):
             raise ScenarioError("give either radius (a circle) or semi_axes = [a, b] (an ellipse)", "islands")
         if self.radius is not None:
-            r = number(self.radius, "islands.radius", positive=True)
+            r = number(self.radius, "islands.radius", positive=True, lo=MIN_SIZE)
             set_(self, "radius", r)
             set_(self, "semi_axes", (r, r))
             if self.angle_deg != 0.0:
                 raise ScenarioError("a circle has no angle; use semi_axes for an ellipse", "islands.angle_deg")
         else:
             a, b = vector2(self.semi_axes, "islands.semi_axes")
-            set_(self, "semi_axes", (number(a, "islands.semi_axes[0]", positive=True),
-                                     number(b, "islands.semi_axes[1]", positive=True)))
+            set_(self, "semi_axes", (number(a, "islands.semi_axes[0]", positive=True, lo=MIN_SIZE),
+                                     number(b, "islands.semi_axes[1]", positive=True, lo=MIN_SIZE)))
         set_(self, "angle_deg", number(self.angle_deg, "islands.angle_deg"))
 
     @property

@@ -93,6 +93,9 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
         cur = planner.planner_current(xs[:2])
         dynamics = ca.Function("relaxed_dynamics", [xs, ws], [relaxation.dynamics(xs, ws, (cur[0], cur[1]))])
         lbu, ubu, path = relaxation.lbu, relaxation.ubu, relaxation.path
+    if settings.discretization == "thesis" and not vehicle.has_velocity_state:
+        raise ScenarioError("the thesis discretization needs a motorboat or sailboat", "ocp.discretization",
+                            scenario.source)
     if settings.discretization == "thesis":  # the acceleration rows of the (relaxed) dynamics, held
         xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
         accel = ca.Function("accel", [xs, us], [dynamics(xs, us)[2:4]])

@@ -308,6 +308,9 @@ class HybridSettings:
             raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
         if dt > d + 1e-12:
             raise ScenarioError(f"must not exceed hybrid.step ({d:g} s), got {dt:g}", "hybrid.dt")
+        if h / dt > MAX_RH_NODES:  # before rounding: h / dt may overflow
+            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {h / dt:.6g} RH intervals is more "
+                                f"than the limit of {MAX_RH_NODES}", "hybrid.horizon")
         if abs(round(h / dt) * dt - h) > 1e-9 or abs(round(d / dt) * dt - d) > 1e-9:
             raise ScenarioError("hybrid.horizon and hybrid.step must be whole multiples of hybrid.dt", "hybrid.dt")
         if round(h / dt) > MAX_RH_NODES:  # the RH NLP would take minutes to build and each replan to solve

@@ -87,8 +87,8 @@ class Vehicle:
 
     def time_guess(self, distance: float, wind: Wind | None) -> float:
         """A rough transit time [s] over ``distance`` [m], to start the OCP from."""
-        if wind is not None and wind.speed > 0:
-            return 2.0 * math.sqrt(distance / (0.5 * wind.speed))  # half the wind's push, rest to rest
+        if wind is not None and 0.5 * wind.speed > 0:
+            return min(2.0 * math.sqrt(distance / (0.5 * wind.speed)), 1e6)  # half the wind's push, rest to rest
         return max(distance, 1.0)
 
     def guess_control(self, wind: Wind | None, heading: float) -> list:

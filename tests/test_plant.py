@@ -313,3 +313,35 @@ def test_a_hybrid_whose_apf_fallback_cannot_finish_is_bad_input():
     with pytest.raises(ScenarioError) as info:
         apf_ocp.solve(apf_ocp.load_scenario(MOTORBOAT_TOML, ["apf.dt=1e-8"]), "hybrid")
     assert info.value.key == "apf.dt" and "at most" in info.value.problem
+
+
+@pytest.mark.parametrize("overrides, key, method", [
+    ({"islands": [{"center": [50.0, 80.0], "radius": 1e-160}]}, "islands[0].radius", "ocp"),
+    ({"islands": [{"center": [50.0, 80.0], "semi_axes": [1e-300, 1.0]}]}, "islands[0].semi_axes[0]", "hybrid"),
+    ({"hybrid.dt": 5e-324}, "hybrid.horizon", "apf"),
+    ({"ocp.t_f_max": 0.0005}, "ocp.t_f_max", "ocp"),
+    ({"vehicle.type": "heading_boat", "vehicle.speed": 5.0, "vehicle.accel_max": None, "ocp.discretization": "thesis"},
+     "ocp.discretization", "ocp"),
+])
+def test_fuzzed_crashes_are_bad_input(overrides, key, method):
+    """Minimised cases the fuzzed files found: each crashed with an exception; now exit 2."""
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if "vehicle.type" in overrides:
+        from apf_ocp.scenario_file import apply_overrides, read_toml, scenario_from_dict
+        data = read_toml(MOTORBOAT_TOML)
+        data["vehicle"] = {"type": "heading_boat", "speed": 5.0}
+        data.pop("continuous", None)
+        data = apply_overrides(data, {"ocp.discretization": "thesis"})
+        with pytest.raises(ScenarioError) as info:
+            apf_ocp.solve(scenario_from_dict(data, str(MOTORBOAT_TOML)), method)
+    else:
+        with pytest.raises(ScenarioError) as info:
+            apf_ocp.solve(apf_ocp.load_scenario(MOTORBOAT_TOML, overrides), method)
+    assert info.value.key == key, str(info.value)
+
+
+def test_a_vanishing_wind_gives_a_finite_time_guess():
+    from apf_ocp.fields import Wind
+    from apf_ocp.vehicles import KinematicSailboat
+    t = KinematicSailboat().time_guess(100.0, Wind(5e-324, 60.0))
+    assert math.isfinite(t) and t > 0
