@@ -19,6 +19,7 @@ import numpy as np
 
 from .contact import BANK_TOL, first_contact, root_in_step
 from .errors import ScenarioError, caused_by_interrupt
+from .fields import ExpressionField
 from .model import Model
 from .results import Compute, Result
 
@@ -212,7 +213,7 @@ def check_current(model: Model, points, where: str) -> None:
         uv = np.asarray(model.current(p)).ravel()
         if not np.all(np.isfinite(uv)):
             sc = model.scenario
-            expression = any(type(f).__name__ == "ExpressionField" for f in getattr(sc.current, "parts", (sc.current,)))
+            expression = any(isinstance(f, ExpressionField) for f in getattr(sc.current, "parts", (sc.current,)))
             key = ("stream.u" if not np.isfinite(uv[0]) else "stream.v") if expression else "current"
             raise ScenarioError(f"the current is {uv[0]:g}, {uv[1]:g} (not finite) at ({p[0]:.6g}, {p[1]:.6g}) m, "
                                 f"{where}", key, sc.source)
