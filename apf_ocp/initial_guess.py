@@ -109,18 +109,25 @@ def apf_guess(problem) -> np.ndarray:
     return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
 
 
-def apf_plan_guess(law, planner, nlp, x0, dt: float, relaxation=None) -> np.ndarray:
-    """The APF ``law`` rolled out open loop over ``nlp``'s horizon in the planner's
-    model (intervals of ``dt``), as a guess for an RH NLP: controls clipped into
-    the bounds, or mapped to the relaxed control set."""
-    xs, us = [np.asarray(x0, float)], []
-    for k in range(nlp.N):
-        u = law(k * dt, xs[-1])
-        us.append(u)
-        xs.append(np.asarray(planner.planner_step(xs[-1], u, dt)).ravel())
-    us = np.array(us)
+def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxation=None) -> ca.Function:
+    """``x -> w``: the APF law (``law_function``, see
+    :func:`apf_ocp.guidance.apf.apf_law_function`) rolled out open loop from x over
+    ``nlp``'s horizon in the planner's model (intervals of ``dt``), as a guess for
+    an RH NLP: controls clipped into the bounds, or mapped to the relaxed control
+    set.  One Function, so the RH update can form its own cold start."""
+    from .guidance.apf import initial_memory
+    nx = planner.nx
+    x, mem = ca.SX.sym("x", nx), ca.SX.sym("memory", len(initial_memory()))
+    u, mem_next, _, _ = law_function(x, mem)
+    step = ca.Function("apf_guess_step", [ca.vertcat(x, mem)],
+                       [ca.vertcat(planner.planner_step(x, u, dt), mem_next), u])
+    x0 = ca.MX.sym("x", nx)
+    roll, us = step.mapaccum(nlp.N)(ca.vertcat(x0, ca.DM(initial_memory())))
+    states = ca.horzcat(x0, roll[:nx, :])
     if relaxation is not None:  # the APF's sail angles as pushes
-        us = relaxation.from_controls(us)
+        uu = ca.SX.sym("u", us.size1())
+        us = ca.Function("effect_map", [uu], [relaxation.effect_map(uu)]).map(nlp.N)(us)
     else:
-        us = np.clip(us, *nlp.control_bounds(0))
-    return nlp.pack(np.array(xs), us)
+        lo, hi = nlp.control_bounds(0)
+        us = ca.fmin(ca.fmax(us, ca.DM(lo)), ca.DM(hi))
+    return ca.Function("apf_plan_guess", [x0], [nlp.pack(states, us)], ["x"], ["w"])

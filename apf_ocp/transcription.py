@@ -238,6 +238,15 @@ class MultipleShooting:
 
     # -- packing
     def pack(self, states, controls, t_f=None) -> np.ndarray:
+        """w from states (N+1, nx), controls (N, nu) and t_f; CasADi columns
+        (states nx x N+1, controls nu x N) give a CasADi w."""
+        if isinstance(states, (ca.SX, ca.MX)):
+            parts = []
+            for k in range(self.N + 1):
+                parts += [states[:, k]] + ([t_f] if self.fixed_time is None else [])
+                if k < self.N:
+                    parts.append(controls[:, k])
+            return ca.vertcat(*parts)
         w = np.zeros(self.nw)
         for k in range(self.N + 1):
             w[self.x_slice(k)] = states[k]
@@ -255,12 +264,16 @@ class MultipleShooting:
         return states, controls, t_f
 
     def warm_solver(self):
-        """The solver set up for warm starts (IPOPT: from the given point and
-        multipliers), built once, on first use."""
+        """The solver set up for warm starts: for IPOPT an instance that starts from
+        the given point and multipliers, built once, on first use; the solver itself
+        for the others."""
+        if self.solver_name != "ipopt":
+            # fatrop and sqpmethod start from the given point and multipliers as they are; one
+            # instance also keeps generated C to one solver (two fatrop instances in one file clash)
+            return self.solver
         if self._warm_solver is None:
             opts = copy.deepcopy(self.options)
-            if self.solver_name == "ipopt":
-                opts["ipopt"].update(IPOPT_WARM)
+            opts["ipopt"].update(IPOPT_WARM)
             self._warm_solver = ca.nlpsol("ocp_warm", self.solver_name, self.nlp, opts)
         return self._warm_solver
 

@@ -55,23 +55,94 @@ def apf_delta_v(model: Model, x, grad):
     return dv, updated, saturated
 
 
-def _apf_delta_v_function(model: Model) -> ca.Function:
-    """x -> (dv, updated, saturated) with the compiled potential's gradient."""
+#: the APF law's memory between steps (a vector, so the law is one Function that
+#: C code can call): the step count, the stall and oscillation detectors, the
+#: escape still to apply, and the sail solve's previous solution
+MEMORY = ("step", "slow_steps", "reversal_1", "reversal_2", "reversal_3", "previous_dv_x", "previous_dv_y",
+          "has_previous_dv", "oscillating", "escape_left", "previous_sail_angle", "previous_drag",
+          "has_previous_sail")
+#: what the law reports about each step (1 or 0), in this order
+FLAGS = ("updated", "saturated", "stall_started", "oscillation_started", "escape", "sail_solved", "sail_fallback")
+_NO_REVERSAL = -1e30  # a reversal "long ago": outside every window
+
+
+def initial_memory() -> np.ndarray:
+    """The APF law's memory before its first step."""
+    m = np.zeros(len(MEMORY))
+    m[[MEMORY.index(f"reversal_{i}") for i in (1, 2, 3)]] = _NO_REVERSAL
+    return m
+
+
+def apf_law_function(model: Model, sail: "SailInversion | None" = None) -> ca.Function:
+    """The whole APF step as one SX Function (the Python law and generated C call it):
+
+    ``apf_law(x, memory) -> (u, memory_next, flags, commanded_position)``
+
+    delta-v (:func:`apf_delta_v`), the stall and oscillation detection (each
+    episode flagged once, when it starts), the escape perturbation when
+    ``apf.escape``, and the control that realises delta-v: thrust dv/dt, or the
+    sail solve of ``sail``.  ``memory`` is laid out as ``MEMORY``, ``flags`` as ``FLAGS``.
+    """
+    sc = model.scenario
+    apf = sc.apf
     x = ca.SX.sym("x", model.nx)
-    dv, updated, saturated = apf_delta_v(model, x, model.grad_phi(x[:2]))
-    return ca.Function("apf_delta_v", [x], [dv, updated, saturated], ["x"], ["dv", "updated", "saturated"])
+    mem = ca.SX.sym("memory", len(MEMORY))
+    m = {name: mem[i] for i, name in enumerate(MEMORY)}
+    grad = model.grad_phi(x[:2])
+    dv, updated, saturated = apf_delta_v(model, x, grad)
+    accel_max = sc.vehicle.accel_limit
+    limit = accel_max * apf.dt if apf.saturate and math.isfinite(accel_max) else math.inf
+    window = apf.stall_window
+    k = m["step"] + 1
+    # stall: stall_window steps in a row slow and away from the goal
+    speed = ca.norm_2(x[2:4] + model.planner_current(x[:2]))
+    far = ca.norm_2(x[:2] - ca.DM(sc.goal)) > sc.mission.goal_tol
+    slow = ca.if_else(ca.logic_and(speed < apf.stall_speed, far), m["slow_steps"] + 1, 0)
+    stalled = slow >= window
+    stall_started = slow == window
+    # oscillation: three reversals of delta-v within the window (the three latest suffice)
+    reversed_ = ca.logic_and(m["has_previous_dv"], ca.dot(dv, ca.vertcat(m["previous_dv_x"], m["previous_dv_y"])) < 0)
+    r1 = ca.if_else(reversed_, k, m["reversal_1"])
+    r2 = ca.if_else(reversed_, m["reversal_1"], m["reversal_2"])
+    r3 = ca.if_else(reversed_, m["reversal_2"], m["reversal_3"])
+    oscillating = k - r3 < window
+    oscillation_started = ca.logic_and(oscillating, ca.logic_not(m["oscillating"]))
+    escape_left = ca.if_else(ca.logic_and(ca.logic_or(stalled, oscillating), far), window, m["escape_left"])
+    escape_left = ca.fmax(0, escape_left - 1)
+    escape = ca.logic_and(escape_left > 0, far) if apf.escape else ca.SX(0)
+    ng = ca.norm_2(grad)
+    across = ca.if_else(ng > 0, ca.vertcat(grad[1], -grad[0]) / ca.fmax(ng, 1e-300), ca.DM([1.0, 0.0]))
+    pushed = dv + apf.escape_speed * across
+    if math.isfinite(limit):
+        npd = ca.norm_2(pushed)
+        pushed = ca.if_else(npd > limit, pushed * limit / ca.fmax(npd, 1e-300), pushed)
+    dv_applied = ca.if_else(escape, pushed, dv)
+    commanded = x[:2] + apf.dt * (x[2:4] + dv_applied)
+    sail_mem = ca.vertcat(m["previous_sail_angle"], m["previous_drag"], m["has_previous_sail"])
+    if sail is None:
+        u, solved, fallback = dv_applied / apf.dt, ca.SX(0), ca.SX(0)
+    else:
+        u, ok = sail.function(x, dv_applied, apf.dt, sail_mem[:2], sail_mem[2])
+        solved, fallback = ok, 1 - ok
+        sail_mem = ca.vertcat(u, 1)
+    memory_next = ca.vertcat(k, slow, r1, r2, r3, dv, 1, oscillating, escape_left, sail_mem)
+    flags = ca.vertcat(updated, saturated, stall_started, oscillation_started, escape, solved, fallback)
+    return ca.Function("apf_law", [x, mem], [u, memory_next, flags, commanded],
+                       ["x", "memory"], ["u", "memory_next", "flags", "commanded_position"])
 
 
 class APFGuidance(Law):
-    """``law(t, x) -> u`` for the baseline APF (see the module docstring), held for apf.dt.
+    """``law(t, x) -> u`` for the baseline APF (see the module docstring), held for apf.dt:
+    one call of :func:`apf_law_function` per step, its memory kept here.
 
     Counters: ``steps``, ``threshold_holds`` (no update), ``saturated`` (delta-v
-    clipped), ``sail_solved`` / ``sail_fallback`` (sailboat root solve outcomes).
+    clipped), ``stalls`` and ``oscillations`` (episodes), ``escape_steps``,
+    ``sail_solved`` / ``sail_fallback`` (sailboat root solve outcomes).
     ``commanded_position`` is where the law expected to be after the step with
     no external forces (the red triangles of Fig. 3.8).
     """
 
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, function: ca.Function | None = None):
         self.model = model
         self.scenario = model.scenario
         self.dt = self.hold = self.scenario.apf.dt
@@ -79,74 +150,32 @@ class APFGuidance(Law):
         if not vehicle.has_velocity_state:
             raise ScenarioError(f"the APF law needs a vehicle with a velocity state (motorboat or sailboat), "
                                 f"not {vehicle.kind}", "vehicle.type", self.scenario.source)
-        self.delta_v = _apf_delta_v_function(model)
         self.sail = SailInversion(model) if isinstance(vehicle, Sailboat) else None
+        self.function = function if function is not None else apf_law_function(model, self.sail)
+        self.memory = initial_memory()
         self.counters = {"steps": 0, "threshold_holds": 0, "saturated": 0, "stalls": 0, "oscillations": 0,
                          "escape_steps": 0}
-        apf = self.scenario.apf
-        self._slow_steps = 0
-        self._reversals = []  # step numbers of delta-v reversals
-        self._previous_dv = None
-        self._oscillating = False
-        self._escape_left = 0  # steps of escape perturbation still to apply
-        self.goal = np.asarray(self.scenario.goal, float)
-        accel_max = vehicle.accel_limit
-        self.limit = accel_max * self.dt if apf.saturate and math.isfinite(accel_max) else math.inf
-        self.grad = model.grad_phi
-        self.believed_current = model.planner_current
         if self.sail is not None:
             self.counters.update(sail_solved=0, sail_fallback=0)
         self.iterations = 0
         self.commanded_position = None
 
-    def _local_minimum(self, x, dv) -> bool:
-        """Stall and oscillation detection (counted once per episode); True while
-        the law should apply the escape perturbation."""
-        apf, c = self.scenario.apf, self.counters
-        k = c["steps"]
-        speed = float(np.linalg.norm(x[2:4] + np.asarray(self.believed_current(x[:2])).ravel()))
-        far = float(np.linalg.norm(x[:2] - self.goal)) > self.scenario.mission.goal_tol
-        self._slow_steps = self._slow_steps + 1 if (speed < apf.stall_speed and far) else 0
-        stalled = self._slow_steps >= apf.stall_window
-        if self._slow_steps == apf.stall_window:
-            c["stalls"] += 1
-        if self._previous_dv is not None and float(np.dot(dv, self._previous_dv)) < 0.0:
-            self._reversals.append(k)
-        self._previous_dv = dv
-        self._reversals = [j for j in self._reversals if k - j < apf.stall_window]
-        oscillating = len(self._reversals) >= 3
-        if oscillating and not self._oscillating:  # count an episode once, when it starts
-            c["oscillations"] += 1
-        self._oscillating = oscillating
-        if (stalled or oscillating) and far:
-            self._escape_left = apf.stall_window  # an escape lasts one window
-        self._escape_left = max(0, self._escape_left - 1)
-        return self._escape_left > 0 and far
-
     def __call__(self, t, x):
-        dv, updated, saturated = (np.asarray(o).ravel() for o in self.delta_v(x))
+        u, memory, flags, commanded = self.function(x, self.memory)
+        self.memory = np.asarray(memory).ravel()
+        f = dict(zip(FLAGS, (bool(v) for v in np.asarray(flags).ravel())))
         c = self.counters
         c["steps"] += 1
-        c["threshold_holds"] += int(not updated[0])
-        c["saturated"] += int(saturated[0])
-        if self._local_minimum(x, dv) and self.scenario.apf.escape:
-            g = np.asarray(self.grad(x[:2])).ravel()
-            n = float(np.linalg.norm(g))
-            across = np.array([g[1], -g[0]]) / n if n > 0 else np.array([1.0, 0.0])
-            dv = dv + self.scenario.apf.escape_speed * across
-            nd = float(np.linalg.norm(dv))
-            if nd > self.limit:
-                dv = dv * self.limit / nd
-            c["escape_steps"] += 1
-        v_new = x[2:4] + dv
-        self.commanded_position = x[:2] + self.dt * v_new
-        if self.sail is None:
-            return dv / self.dt
-        u, solved, iters = self.sail.solve(x, dv, self.dt)
-        self.iterations += iters
-        c["sail_solved" if solved else "sail_fallback"] += 1
-        return u
-
+        c["threshold_holds"] += int(not f["updated"])
+        c["saturated"] += int(f["saturated"])
+        c["stalls"] += int(f["stall_started"])
+        c["oscillations"] += int(f["oscillation_started"])
+        c["escape_steps"] += int(f["escape"])
+        self.commanded_position = np.asarray(commanded).ravel()
+        if self.sail is not None:
+            self.iterations += SailInversion.STARTS * SailInversion.ITERATIONS
+            c["sail_solved" if f["sail_solved"] else "sail_fallback"] += 1
+        return np.asarray(u).ravel()
 
     def warnings(self):
         c = self.counters
@@ -169,13 +198,15 @@ class SailInversion:
     least-squares solution, the achievable delta-v closest to the command (what
     the thesis's text describes).
 
-    The Gauss-Newton iterations are unrolled into one SX Function (``ITERATIONS``
-    steps), so a solve is one call and can be code-generated with the rest.
+    The whole solve is one SX Function, ``function``: the Gauss-Newton iterations
+    unrolled (``ITERATIONS`` steps) from ``STARTS`` starts in this order, the
+    first that solves winning: the exact inverses on the wind's push circle (up
+    to four drags), the fallback, the previous solution, the middle of the range.
     """
 
     TOL = 1e-8
     ITERATIONS = 12
-    STARTS = 7  # circle inverses (up to 4 drags), the fallback, the previous solution, mid-range
+    STARTS = 7
 
     def __init__(self, model: Model):
         sc = model.scenario
@@ -188,9 +219,9 @@ class SailInversion:
         if not self.use_drag:
             lo[1] = hi[1] = 0.0
         self.lo, self.hi = np.array(lo, float), np.array(hi, float)
-        self.fn = self._newton_function(model)
-        self.fn_many = self.fn.map(self.STARTS)
         self.relaxation = sc.vehicle.relaxation(sc.wind)
+        self.newton = self._newton_function(model)
+        self.function = self._solve_function(model)
         self.previous = None
 
     def _newton_function(self, model):
@@ -216,65 +247,76 @@ class SailInversion:
         return ca.Function("sail_gauss_newton", [x, target, dt, u0], [u, ca.norm_2(res)],
                            ["x", "target", "dt", "u0"], ["u", "residual"])
 
-    def _drags_on_circle(self, accel):
-        """Drags D in [0, drag_max] that put the push p = a + (0, D) on the wind's
-        push circle |p - c| = W/2, i.e. |p|^2 = W p.(cos beta, sin beta): the roots
-        of a quadratic in D (just D = 0 without drag)."""
-        if not self.use_drag:
-            return [0.0]
-        c = np.asarray(self.relaxation.center)
-        ax, ay = accel
-        # |p - c|^2 - r^2 = D^2 + 2 D (ay - cy) + (ax - cx)^2 + (ay - cy)^2 - r^2
-        b = 2.0 * (ay - c[1])
-        q = (ax - c[0]) ** 2 + (ay - c[1]) ** 2 - self.relaxation.radius ** 2
-        disc = b * b - 4.0 * q
-        out = [0.0, 0.5 * self.hi[1]]
-        if disc >= 0:
-            for root in ((-b - math.sqrt(disc)) / 2.0, (-b + math.sqrt(disc)) / 2.0):
-                if 0.0 <= root <= self.hi[1]:
-                    out.append(root)
-        return out
+    def _starts(self, v_new, target, dt, previous, has_previous):
+        """The STARTS starts, each (u, valid): an invalid one is never chosen."""
+        lo, hi = self.lo, self.hi
+        heading = ca.atan2(v_new[1], v_new[0])
+        if math.isfinite(lo[0]) and math.isfinite(hi[0]):  # the angle mod 2 pi closest to the range
+            mid = 0.5 * (lo[0] + hi[0])
+            heading = ca.fmin(ca.fmax(mid + ca.remainder(heading - mid, 2 * math.pi), lo[0]), hi[0])
+        fallback = ca.vertcat(heading, 0.0)
+        middle = ca.DM(0.5 * (np.where(np.isfinite(lo), lo, 0) + np.where(np.isfinite(hi), hi, 0)))
+        circle = []  # (drag, valid), in the order tried: the roots, half the drag range, none
+        if self.relaxation is not None:
+            if self.use_drag:
+                # drags D that put the push a + (0, D) on the push circle |p - c| = W/2: a quadratic in D
+                c, radius = self.relaxation.center, self.relaxation.radius
+                accel = target / dt
+                b = 2.0 * (accel[1] - c[1])
+                q = (accel[0] - c[0]) ** 2 + (accel[1] - c[1]) ** 2 - radius ** 2
+                disc = b * b - 4.0 * q
+                root_disc = ca.sqrt(ca.fmax(disc, 0))
+                for root in ((-b + root_disc) / 2.0, (-b - root_disc) / 2.0):
+                    circle.append((root, ca.logic_and(disc >= 0, ca.logic_and(root >= 0, root <= hi[1]))))
+                circle.append((ca.SX(0.5 * hi[1]), ca.SX(1)))
+            circle.append((ca.SX(0.0), ca.SX(1)))
+        starts = []
+        for drag, valid in circle:
+            accel = target / dt
+            angle = self.relaxation.control_map(ca.vertcat(accel[0], accel[1] + drag, drag))[0]
+            starts.append((ca.vertcat(angle, drag), valid))
+        starts += [(fallback, ca.SX(1)), (previous, has_previous), (middle, ca.SX(1))]
+        starts += [(middle, ca.SX(0))] * (self.STARTS - len(starts))
+        return starts, fallback
 
-    def solve(self, x, dv, dt):
-        """(u, solved, iterations) for the commanded delta-v ``dv`` from state ``x``."""
+    def _solve_function(self, model) -> ca.Function:
+        x, dv, dt = ca.SX.sym("x", model.nx), ca.SX.sym("dv", 2), ca.SX.sym("dt")
+        previous, has_previous = ca.SX.sym("previous", model.nu), ca.SX.sym("has_previous")
         v_new = x[2:4] + dv
         target = v_new if self.mode == "thesis" else dv
-        fallback = np.array([_wrap_into(math.atan2(v_new[1], v_new[0]), self.lo[0], self.hi[0]), 0.0])
-        starts = [fallback] + ([self.previous] if self.previous is not None else [])
-        if self.relaxation is not None:
-            # the exact inverse where the push is reachable: the push circle's polar angle
-            accel = np.asarray(target, float) / dt
-            drags = self._drags_on_circle(accel)
-            rows = [[accel[0], accel[1] + drag, drag] for drag in drags]
-            angles = self.relaxation.to_controls(rows)[:, 0]  # all inverses in one call
-            starts[:0] = [np.array([angle, drag]) for angle, drag in zip(angles[::-1], drags[::-1])]
-        starts.append(0.5 * (np.where(np.isfinite(self.lo), self.lo, 0) + np.where(np.isfinite(self.hi),
-                                                                                   self.hi, 0)))
-        tol = self.TOL * (1.0 + float(np.linalg.norm(target)))
-        # all starts in one call of the mapped solver (padded to a fixed count)
-        starts = starts[:self.STARTS] + [starts[-1]] * (self.STARTS - len(starts[:self.STARTS]))
-        U0 = np.clip(np.array(starts), self.lo, self.hi).T
-        U, R = self.fn_many(x, target, dt, U0)
-        U, R = np.asarray(U), np.asarray(R).ravel()
-        solved = np.nonzero(R < tol)[0]
-        if solved.size:
-            u = U[:, solved[0]].copy()
-            self.previous = u
-            return u, True, self.STARTS * self.ITERATIONS
-        # No root: Listing B.2 sails along the commanded velocity; the sound mode
-        # takes the achievable delta-v closest to the command (the thesis's text).
-        chosen = fallback if self.mode == "thesis" else U[:, int(np.argmin(R))].copy()
-        self.previous = chosen
-        return chosen, False, self.STARTS * self.ITERATIONS
+        starts, fallback = self._starts(v_new, target, dt, previous, has_previous)
+        lo, hi = ca.DM(self.lo), ca.DM(self.hi)
+        U0 = ca.horzcat(*[ca.fmin(ca.fmax(u, lo), hi) for u, _ in starts])
+        U, R = self.newton.map(self.STARTS)(x, target, dt, U0)
+        valid = [v for _, v in starts]
+        tol = self.TOL * (1.0 + ca.norm_2(target))
+        solved = [ca.logic_and(v, R[i] < tol) for i, v in enumerate(valid)]
+        first = U[:, -1]
+        for i in reversed(range(self.STARTS)):  # the first start that solves
+            first = ca.if_else(solved[i], U[:, i], first)
+        any_solved = solved[0]
+        for flag in solved[1:]:
+            any_solved = ca.logic_or(any_solved, flag)
+        if self.mode == "thesis":
+            closest = fallback  # Listing B.2: sail along the commanded velocity
+        else:  # the achievable delta-v closest to the command (the first on ties)
+            closest, best = U[:, 0], ca.if_else(valid[0], R[0], ca.inf)
+            for i in range(1, self.STARTS):
+                better = ca.logic_and(valid[i], R[i] < best)
+                closest, best = ca.if_else(better, U[:, i], closest), ca.if_else(better, R[i], best)
+        u = ca.if_else(any_solved, first, closest)
+        return ca.Function("sail_solve", [x, dv, dt, previous, has_previous], [u, any_solved],
+                           ["x", "dv", "dt", "previous", "has_previous"], ["u", "solved"])
 
-
-def _wrap_into(angle, lo, hi):
-    """The angle (mod 2 pi) closest to the interval [lo, hi], clipped into it."""
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return angle
-    mid = 0.5 * (lo + hi)
-    angle = mid + math.remainder(angle - mid, 2 * math.pi)
-    return min(max(angle, lo), hi)
+    def solve(self, x, dv, dt):
+        """(u, solved, iterations) for the commanded delta-v ``dv`` from state ``x``
+        (the previous solution, kept here, is one of the starts)."""
+        has = self.previous is not None
+        previous = self.previous if has else np.zeros(2)
+        u, solved = self.function(x, dv, dt, previous, float(has))
+        u = np.asarray(u).ravel()
+        self.previous = u
+        return u, bool(int(solved)), self.STARTS * self.ITERATIONS
 
 
 def run_apf(scenario, progress=None, **options):

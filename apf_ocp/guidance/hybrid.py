@@ -6,7 +6,7 @@ Every ``hybrid.step`` (delta) seconds the law replans:
 1. one call of the RH update, a single CasADi Function (:class:`RHUpdate`):
    from the measured state it forms the NLP's parameters, shifts the previous
    plan's primal values and both multipliers by delta (the first time, and after
-   a failure, it starts from the APF's rollout), solves the NLP (built once with
+   a failure, it starts from the APF's rollout, formed inside too), solves the NLP (built once with
    :class:`~apf_ocp.transcription.MultipleShooting`), returns the first delta
    seconds of control and a success flag from its own KKT check;
 2. those controls are what the law returns while the plan lasts;
@@ -85,7 +85,8 @@ class RHUpdate:
     ``(x, w, lam_w, lam_g, warm) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
 
     x the measured state; w, lam_w, lam_g the previous plan and its multipliers
-    (shifted inside when ``warm`` = 1, taken as given when 0); u (nu x applied)
+    (shifted inside when ``warm`` = 1; when 0 the update starts from its own
+    first guess, the APF's rollout, and ignores them); u (nu x applied)
     the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
     passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
     |grad L|_inf <= KKT_DUAL_TOL).  No NumPy runs inside it, so it can be
@@ -177,7 +178,8 @@ class SoundRH(RHUpdate):
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
-        self.guess_law = APFGuidance(self.planner)
+        self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
+                                    self.relaxation)
         self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
 
@@ -186,8 +188,9 @@ class SoundRH(RHUpdate):
         return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2)])
 
     def first_guess(self, x) -> np.ndarray:
-        """The APF's rollout in the planner's model over the horizon."""
-        return apf_plan_guess(self.guess_law, self.planner, self.nlp, x, self.scenario.hybrid.dt, self.relaxation)
+        """The APF's rollout in the planner's model over the horizon (the cold
+        branch of the update forms the same inside)."""
+        return np.asarray(self.guess(x)).ravel()
 
     def _build_function(self) -> ca.Function:
         nlp, hyb, nx = self.nlp, self.scenario.hybrid, self.nx
@@ -199,8 +202,8 @@ class SoundRH(RHUpdate):
         bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
         w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n)
 
-        def cold():
-            return nlp.solver(x0=nlp.with_initial_state(w_in, x), **bounds)
+        def cold():  # from the APF's rollout: the update needs no guess from outside
+            return nlp.solver(x0=self.guess(x), **bounds)
 
         def warm():
             return nlp.warm_solver()(x0=nlp.with_initial_state(w_shift, x), lam_x0=lw_shift, lam_g0=lg_shift,
@@ -331,7 +334,7 @@ class HybridGuidance(Law):
         rh, hyb = self.rh, self.scenario.hybrid
         tic = time.perf_counter()  # the whole update: guess and solve
         if self._previous is None:
-            args, warm = (rh.first_guess(x), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
+            args, warm = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
         else:
             args, warm = self._previous, 1
         try:
