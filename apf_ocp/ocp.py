@@ -63,9 +63,12 @@ class OCPProblem:
         return np.concatenate([start, goal])
 
 
-def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
+def build_ocp(scenario, relaxed: bool = False, symbolic: str = "SX", solver_options=None,
+              **overrides) -> OCPProblem:
     """Build the NLP once for ``scenario`` (its ``[ocp]`` settings, with ``overrides``
-    as keyword arguments of :class:`~apf_ocp.settings.OCPSettings`).
+    as keyword arguments of :class:`~apf_ocp.settings.OCPSettings`).  ``symbolic``
+    = "MX" calls one stage Function per interval (small generated C);
+    ``solver_options`` are passed to the NLP solver.
 
     ``relaxed`` builds the same OCP over the vehicle's convexified control set
     (:meth:`~apf_ocp.vehicles.Vehicle.relaxation`) instead.
@@ -108,7 +111,8 @@ def build_ocp(scenario, relaxed: bool = False, **overrides) -> OCPProblem:
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
                            tol=settings.tol, free_terminal=(0,) if settings.free_final_x else (),
-                           state_path=path_constraints(scenario.islands, step))
+                           state_path=path_constraints(scenario.islands, step), symbolic=symbolic,
+                           solver_options=solver_options)
     return OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic, settings, relaxation)
 
 
@@ -183,11 +187,8 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
     n = problem.settings.starts if starts is None else starts
     how = strategy(problem)
     if how == "relaxed":
-        relaxed = relaxed_problem(problem)
-        sols = _solve_guesses(relaxed, p, guesses(relaxed, n), "relaxed: ")
-        best = _best(sols)
-        controls = problem.scenario.vehicle.relaxation(problem.scenario.wind).to_controls(best.controls)
-        sol = problem.nlp.solve(p, problem.nlp.pack(best.states, controls, best.t_f))
+        seed, best, sols = relaxed_seed(problem, n)
+        sol = problem.nlp.solve(p, seed)
         sol.extra["guess"] = f"from the relaxed optimum (t_f {best.t_f:.4f})"
         sols.append(sol)
         if sol.success or not best.success:
@@ -209,6 +210,17 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         sol.extra["guess"] = f"refined from {s.extra['guess']} (t_f {s.t_f:.4f})"
         refined.append(sol)
     return _best(refined), sols + refined
+
+
+def relaxed_seed(problem: OCPProblem, starts: int):
+    """(w0, best relaxed Solution, all relaxed Solutions): the convexified OCP solved
+    from ``starts`` guesses, its best optimum mapped back to the vehicle's controls
+    on ``problem``'s grid, as a start for the original OCP."""
+    relaxed = relaxed_problem(problem)
+    sols = _solve_guesses(relaxed, problem.parameters(), guesses(relaxed, starts), "relaxed: ")
+    best = _best(sols)
+    controls = problem.scenario.vehicle.relaxation(problem.scenario.wind).to_controls(best.controls)
+    return problem.nlp.pack(best.states, controls, best.t_f), best, sols
 
 
 def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix=""):

@@ -27,6 +27,10 @@ OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
 DISCRETIZATIONS = ("rk4", "thesis")
 INITIAL_GUESSES = ("auto", "line", "apf")
 FORMULATIONS = ("sound", "thesis")
+#: how a law's Functions run: CasADi's virtual machine, or generated C loaded back (apf_ocp.codegen)
+BACKENDS = ("casadi", "c")
+#: sqpmethod's QP solvers that generate C: qrqp (self-contained), daqp and osqp (static libraries)
+QPSOLS = ("qrqp", "daqp", "osqp")
 
 #: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
 MAX_RH_NODES = 2000
@@ -128,10 +132,12 @@ class APFSettings:
     stall_window: int = 20
     escape: bool = False
     escape_speed: float = 1.0
+    backend: str = "casadi"
     island_weight: float = 1.0
     island_range: float = 30.0
 
     def __post_init__(self):
+        _store(self, backend=choice(self.backend, "apf.backend", BACKENDS))
         _store(self,
                attractive=choice(self.attractive, "apf.attractive", ATTRACTIVES),
                Q=matrix2(self.Q, "apf.Q"),
@@ -244,8 +250,10 @@ class ContinuousSettings:
     dt: float = 0.1
     current_knowledge: Any = "full"
     saturate: bool = False
+    backend: str = "casadi"
 
     def __post_init__(self):
+        _store(self, backend=choice(self.backend, "continuous.backend", BACKENDS))
         _store(self,
                kd=number(self.kd, "continuous.kd", positive=True),
                Q=matrix2(self.Q, "continuous.Q"),
@@ -272,7 +280,9 @@ class HybridSettings:
     best deceleration); "thesis" is Listing B.8 (free step length, delta-v per
     step bounded by ``thesis_dv_max``, terminal constraint at the APF's
     intermediate goal).  ``current_knowledge`` is the planner's model of the
-    current.  ``gain`` caps v_des at gain * |grad phi|.
+    current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
+    sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
+    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.
     """
     horizon: float = 2.0
     step: float = 0.5
@@ -287,8 +297,12 @@ class HybridSettings:
     velocity_weight: float = 1.0
     progress_weight: float = 0.0
     thesis_dv_max: float = 0.5
+    qpsol: str = "qrqp"
+    backend: str = "casadi"
 
     def __post_init__(self):
+        _store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
+               backend=choice(self.backend, "hybrid.backend", BACKENDS))
         _store(self,
                horizon=number(self.horizon, "hybrid.horizon", positive=True, hi=1e4),
                step=number(self.step, "hybrid.step", positive=True),

@@ -78,7 +78,7 @@ class MultipleShooting:
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
-                 free_terminal=(), stage_cost=None, state_path=None):
+                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX"):
         if terminal not in ("fixed", "free"):
             raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         tic = time.perf_counter()
@@ -87,9 +87,12 @@ class MultipleShooting:
         self.fixed_time = None if fixed_time is None else float(fixed_time)
         self.nz = nx if self.fixed_time is not None else nx + 1
         N = nodes
-        Z = [ca.SX.sym(f"z{k}", self.nz) for k in range(N + 1)]
-        U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
-        p = ca.SX.sym("p", 2 * nx + n_extra_p)
+        # SX inlines every stage (fastest in Python); MX calls one stage Function per
+        # interval, so generated C stays small (one copy of the dynamics)
+        sym = {"SX": ca.SX, "MX": ca.MX}[symbolic].sym
+        Z = [sym(f"z{k}", self.nz) for k in range(N + 1)]
+        U = [sym(f"u{k}", nu) for k in range(N)]
+        p = sym("p", 2 * nx + n_extra_p)
         x_start, x_goal = p[:nx], p[nx:2 * nx]
         self.np = p.numel()
         lbx = [-math.inf] * nx if lbx is None else list(lbx)
@@ -101,7 +104,7 @@ class MultipleShooting:
             gp = path(u_sym)
             if gp:
                 path_fn = ca.Function("path", [u_sym], [ca.vertcat(*gp)])
-        z_sym, u_sym = Z[0], U[0]
+        z_sym, u_sym = ca.SX.sym("z", self.nz), ca.SX.sym("u", nu)
         if self.fixed_time is None:
             stage = ca.vertcat(step(z_sym[:nx], u_sym, z_sym[nx] / N), z_sym[nx])
         else:
@@ -282,7 +285,7 @@ class MultipleShooting:
         optimality check of a returned point, so a success flag does not depend on
         a solver's own report (generated solvers return 0 whatever happened)."""
         w, p = self.nlp["x"], self.nlp["p"]
-        lam_w, lam_g = ca.SX.sym("lam_w", self.nw), ca.SX.sym("lam_g", self.ng)
+        lam_w, lam_g = type(w).sym("lam_w", self.nw), type(w).sym("lam_g", self.ng)
         g = self.nlp["g"]
         grad_L = ca.gradient(self.nlp["f"], w) + ca.mtimes(ca.jacobian(g, w).T, lam_g) + lam_w
         parts = [ca.fmax(ca.DM(self.lbg) - g, g - ca.DM(self.ubg)), ca.fmax(ca.DM(self.lbw) - w, w - ca.DM(self.ubw))]
@@ -333,7 +336,7 @@ def _solver_options(solver, user, max_iter, tol):
         # SQP needs a good start (the relaxed seed gives one): cap its iterations
         opts.update({"max_iter": min(max_iter, 100), "tol_pr": tol, "tol_du": tol})
     for key, value in (user or {}).items():
-        if isinstance(value, dict) and isinstance(opts.get(key), dict):
+        if isinstance(value, dict) and isinstance(opts.get(key), dict) and key != "qpsol_options":
             opts[key].update(value)
         else:
             opts[key] = value

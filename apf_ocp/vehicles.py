@@ -69,17 +69,30 @@ class Vehicle:
 
     def apply_limits(self, control, wind: Wind | None) -> tuple[np.ndarray, float]:
         """What the vehicle does with a commanded control: (the applied control, the
-        ratio commanded/available, 1 when within limits).  Box bounds clip each
-        control; the ratio is the largest |u - middle| / half-range of a bounded
-        control (1 on a bound, above 1 beyond it)."""
-        u = np.asarray(control, float)
+        ratio commanded/available, 1 when within limits); see :meth:`limits`, which
+        this evaluates (the same Function is the plant's in generated C)."""
+        key = "_limits_function"
+        cache = self.__dict__.setdefault(key, {})
+        if wind not in cache:
+            u = ca.SX.sym("command", len(self.controls))
+            cache[wind] = ca.Function("plant_limits", [u], list(self.limits(u, wind)), ["command"],
+                                      ["u", "ratio"])
+        u, ratio = cache[wind](np.asarray(control, float))
+        return np.asarray(u).ravel(), float(ratio)
+
+    def limits(self, command, wind: Wind | None):
+        """(applied control, ratio) as CasADi expressions of the command: box bounds
+        clip each control; the ratio is the largest |u - middle| / half-range of a
+        bounded control (1 on a bound, above 1 beyond it).  A NaN command stays NaN."""
         lbu, ubu = (np.asarray(b, float) for b in self.control_bounds(wind))
-        bounded = np.isfinite(lbu) & np.isfinite(ubu) & (ubu > lbu)
-        ratio = 0.0
-        if np.any(bounded):
-            mid, half = 0.5 * (lbu + ubu)[bounded], 0.5 * (ubu - lbu)[bounded]
-            ratio = float(np.max(np.abs(u[bounded] - mid) / half))
-        return np.clip(u, lbu, ubu), ratio
+        parts, ratio = [], ca.SX(0.0)
+        for i in range(len(self.controls)):
+            c = command[i]
+            parts.append(ca.if_else(c < lbu[i], lbu[i], ca.if_else(c > ubu[i], ubu[i], c)))
+            if np.isfinite(lbu[i]) and np.isfinite(ubu[i]) and ubu[i] > lbu[i]:
+                mid, half = 0.5 * (lbu[i] + ubu[i]), 0.5 * (ubu[i] - lbu[i])
+                ratio = ca.fmax(ratio, ca.fabs(c - mid) / half)
+        return ca.vertcat(*parts), ratio
 
     def check_plannable(self, source=None) -> None:
         """Raise :class:`ScenarioError` when the minimum-time OCP is not defined for
@@ -156,13 +169,13 @@ class Motorboat(Vehicle):
     def accel_limit(self):
         return self.accel_max
 
-    def apply_limits(self, control, wind):
+    def limits(self, command, wind):
         """The thrust saturates at accel_max in norm (its direction is kept)."""
-        a = np.asarray(control, float)
-        norm = float(np.hypot(a[0], a[1]))
-        if norm <= self.accel_max:
-            return a, norm / self.accel_max if math.isfinite(self.accel_max) else 0.0
-        return a * (self.accel_max / norm), norm / self.accel_max
+        a = command[:2]
+        if not math.isfinite(self.accel_max):
+            return a, ca.SX(0.0)
+        norm = ca.sqrt(a[0] ** 2 + a[1] ** 2)
+        return ca.if_else(norm <= self.accel_max, a, a * (self.accel_max / norm)), norm / self.accel_max
 
     def check_plannable(self, source=None):
         if not math.isfinite(self.accel_max):
@@ -229,16 +242,16 @@ class Sailboat(Vehicle):
         control[1] = self.drag_max if k % 2 == 0 else 0.0
         return control, f" sail={math.degrees(control[0]):.0f}deg"
 
-    def apply_limits(self, control, wind):
+    def limits(self, command, wind):
         """A sail angle outside the range is turned by whole half-turns first: the
         push W cos(theta - beta)(cos theta, sin theta) is the same at theta + pi, so
         the sail is set the same way (Listing B.2 leaves the angle unbounded)."""
-        u = np.array(control, float)
         lo, hi = self.sail_bounds(wind)
-        if not lo <= u[0] <= hi:
-            beta = 0.5 * (lo + hi)
-            u[0] = beta + math.remainder(u[0] - beta, math.pi)
-        return super().apply_limits(u, wind)
+        beta = 0.5 * (lo + hi)
+        angle = command[0]
+        inside = ca.logic_and(angle >= lo, angle <= hi)
+        turned = ca.if_else(inside, angle, beta + ca.remainder(angle - beta, math.pi))
+        return super().limits(ca.vertcat(turned, command[1:]), wind)
 
     def braking_accel(self, direction, relaxation=None):
         # max over the push disk of -w.e is R - c.e; the drag adds D_max along -y

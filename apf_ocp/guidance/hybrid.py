@@ -60,6 +60,18 @@ KKT_DUAL_TOL = 1e-3
 MAX_FALLBACK_STEPS = 1e5
 
 
+def solver_options(hyb) -> dict:
+    """The RH NLP's solver options beyond the defaults: IPOPT's wall-time cap,
+    sqpmethod's QP solver (``hybrid.qpsol``)."""
+    if hyb.solver == "ipopt":
+        return {"ipopt": {"max_wall_time": hyb.time_budget_s}}
+    if hyb.solver == "sqpmethod":
+        qp = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+              "daqp": {"error_on_fail": False}, "osqp": {"error_on_fail": False, "osqp": {"verbose": False}}}
+        return {"qpsol": hyb.qpsol, "qpsol_options": qp[hyb.qpsol]}
+    return {}
+
+
 def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
     """v_des(r, r'): the APF direction at a speed the vehicle can brake from (SX).
 
@@ -172,7 +184,7 @@ class SoundRH(RHUpdate):
         lbx, ubx = [-np.inf] * nx, [np.inf] * nx
         if scenario.width is not None:
             lbx[1], ubx[1] = 0.0, scenario.width
-        opts = {"ipopt": {"max_wall_time": hyb.time_budget_s}} if hyb.solver == "ipopt" else None
+        opts = solver_options(hyb)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=path_constraints(scenario.islands, step),
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,

@@ -1,0 +1,146 @@
+"""An export's manifest: what was generated, from what, and a hash to reuse it by.
+
+As acados does, an export is reused only when its hash is equal: the hash
+covers the resolved scenario (every setting, and the current's and potential's
+expressions as CasADi traced them, so a Python callable counts by what it
+computes), the method, the codegen settings, the CasADi and apf-ocp versions
+the C templates and the package's own source.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+
+from .. import __version__
+from ..model import compile_model
+
+TEMPLATES = Path(__file__).with_name("templates")
+MANIFEST = "manifest.json"
+
+
+@dataclass(frozen=True)
+class CodegenSettings:
+    """How to generate and build an export.
+
+    ``name`` prefixes every C symbol and file (a C identifier); ``solver`` is the
+    RH and OCP NLP solver (fatrop, or sqpmethod with ``qpsol`` qrqp, daqp or
+    osqp); ``cc`` and ``cflags`` the compiler and its flags (-O2 by default,
+    -O1 when the law's C passes ``large_file_bytes``).
+    """
+    name: str = ""
+    solver: str = "fatrop"
+    qpsol: str = "qrqp"
+    cc: str = "cc"
+    cflags: tuple = ()
+    large_file_bytes: int = 4_000_000
+
+
+@dataclass
+class Manifest:
+    """What ``generate`` wrote (``manifest.json`` in ``out_dir``); ``reused`` when the
+    export on disk had the same hash and was kept; ``binary``/``library`` once built."""
+    out_dir: Path
+    name: str
+    method: str
+    hash: str
+    scenario: str
+    settings: dict
+    files: dict
+    functions: dict
+    libraries: list
+    casadi_version: str
+    apf_ocp_version: str
+    notes: dict = field(default_factory=dict)
+    build: dict = field(default_factory=dict)
+    generate_s: float = 0.0
+    reused: bool = False
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["out_dir"] = str(self.out_dir)
+        d.pop("reused")
+        return d
+
+    def write(self) -> None:
+        text = json.dumps(self.to_dict(), indent=2, default=_plain)
+        tmp = self.out_dir / (MANIFEST + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(self.out_dir / MANIFEST)
+
+    @classmethod
+    def read(cls, out_dir) -> "Manifest | None":
+        path = Path(out_dir) / MANIFEST
+        try:
+            d = json.loads(path.read_text())
+            d["out_dir"] = Path(out_dir)
+            return cls(**d)
+        except (OSError, ValueError, TypeError):
+            return None
+
+    @property
+    def binary(self) -> Path | None:
+        b = self.build.get("binary")
+        return Path(b) if b else None
+
+    @property
+    def library(self) -> Path | None:
+        b = self.build.get("library")
+        return Path(b) if b else None
+
+    def complete(self) -> bool:
+        """Every generated file is still there."""
+        return all((self.out_dir / f).is_file() for f in self.files)
+
+
+def _plain(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, (tuple, set)):
+        return list(value)
+    if isinstance(value, Path):
+        return str(value)
+    return repr(value)
+
+
+def _tree(obj):
+    """A JSON-able description of a scenario part (dataclasses by their fields)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {"type": type(obj).__name__,
+                **{f.name: _tree(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name != "source"}}
+    if isinstance(obj, (list, tuple)):
+        return [_tree(v) for v in obj]
+    if isinstance(obj, dict):
+        return {str(k): _tree(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(obj, float):
+        return repr(obj)
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if callable(obj):
+        return f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', type(obj).__name__)}"
+    return f"{type(obj).__name__}"
+
+
+def scenario_fingerprint(scenario) -> dict:
+    """The resolved scenario as data, with the traced current and potential."""
+    model = compile_model(scenario)
+    r = ca.SX.sym("r", 2)
+    return {"scenario": _tree(scenario), "current": str(model.current(r)), "phi": str(model.phi(r))}
+
+
+def export_hash(scenario, method: str, settings: CodegenSettings) -> str:
+    """The hash an export is reused by (see the module docstring)."""
+    templates = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(TEMPLATES.iterdir())
+                 if p.is_file()}
+    package = Path(__file__).resolve().parents[1]  # any change to the code that builds the Functions
+    own = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(package.rglob("*.py")))).hexdigest()
+    payload = {"scenario": scenario_fingerprint(scenario), "method": method,
+               "settings": {k: v for k, v in dataclasses.asdict(settings).items() if k not in ("cc", "cflags")},
+               "casadi": ca.__version__, "apf_ocp": __version__, "templates": templates, "code": own}
+    text = json.dumps(payload, sort_keys=True, default=_plain)
+    return hashlib.sha256(text.encode()).hexdigest()
