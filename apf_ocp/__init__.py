@@ -16,7 +16,7 @@ from .scenario_file import load_scenario, scenario_from_dict
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
 from . import vehicles, potentials, fields, plots
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402
 __all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "Island", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "load_scenario",
            "scenario_from_dict", "compile_model", "Model", "Result", "Compute", "ParabolicStream",
            "Sandbar", "Uniform", "LinearShear", "ExpressionField", "UserField", "SumField", "Wind",

@@ -111,4 +111,7 @@ def solve(scenario, method: str = "apf", overrides=None, **options) -> Result:
     own = method_options(method)
     passed = {k: v for k, v in options.items() if k in own}
     scenario = with_settings(scenario, method, **{k: v for k, v in options.items() if k not in own})
+    if getattr(getattr(scenario, SETTINGS[method]), "backend", "casadi") == "c" and "functions" in own:
+        from .codegen.backend import c_functions  # generated C, loaded back (built on first use)
+        passed.setdefault("functions", c_functions(scenario, method))
     return METHODS[method](scenario, **passed)

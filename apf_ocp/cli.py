@@ -26,7 +26,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .version import __version__
     from .api import METHODS
 
     methods = ", ".join(METHODS)
@@ -48,6 +48,20 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="time the OCP and the APF on the thesis cases (medians, build apart)")
     b.add_argument("--quick", action="store_true", help="fewer repeats, no scaling study")
     b.add_argument("--json", metavar="OUT", help="write the timings as JSON here")
+    c = sub.add_parser("codegen", help="export a method as C (law, harness, Makefile); --build compiles it",
+                       epilog="docs/codegen.md: the C API, cross-compiling, sizes and times")
+    c.add_argument("scenario", help="scenario TOML file")
+    c.add_argument("--method", required=True, metavar="METHOD", help="apf, continuous, hybrid or ocp")
+    c.add_argument("--out", required=True, metavar="DIR", help="folder for the generated C")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted); repeatable")
+    c.add_argument("--solver", default="fatrop", help="RH / OCP solver: fatrop (default) or sqpmethod")
+    c.add_argument("--qpsol", default="qrqp", help="sqpmethod's QP solver: qrqp (libc and libm only), daqp, osqp")
+    c.add_argument("--name", default="", help="prefix of every C symbol and file (default apf_ocp_METHOD)")
+    c.add_argument("--build", action="store_true", help="compile DIR/bin/closed_loop and DIR/lib/libNAME.so")
+    c.add_argument("--run", action="store_true", help="build and run the harness; print its JSON")
+    c.add_argument("--cc", default="cc", help="C compiler (default cc)")
+    c.add_argument("--cflags", default=None, help='compiler flags (default "-O2"; -O1 for very large files)')
     r = sub.add_parser("reproduce", help="every thesis table beside ours, in DIR/report.md")
     r.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     r.add_argument("--quick", action="store_true", help="the fast variant (CI): fewer repeats and cases")
@@ -210,10 +224,39 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def cmd_codegen(args) -> int:
+    import json
+    from . import codegen
+    from .scenario_file import load_scenario
+
+    if args.method not in codegen.METHODS:
+        raise ScenarioError(f"unknown method {args.method!r} for code generation; available: "
+                            f"{', '.join(codegen.METHODS)}", "--method", "apf-ocp")
+    _check_output_folder(args.out, "--out")
+    scenario = load_scenario(args.scenario, args.overrides)
+    settings = codegen.CodegenSettings(name=args.name, solver=args.solver, qpsol=args.qpsol, cc=args.cc,
+                                       cflags=tuple((args.cflags or "").split()))
+    manifest = codegen.generate(scenario, args.method, args.out, settings)
+    size = sum(manifest.files.values())
+    _log(f"{'reused the export in' if manifest.reused else 'generated'} {args.out} ({manifest.name}, "
+         f"{len(manifest.files)} files, {size / 1e3:.0f} kB of C; hash {manifest.hash[:12]})")
+    if args.build or args.run:
+        tic = time.perf_counter()
+        binary = codegen.build(manifest, cc=args.cc, cflags=args.cflags)
+        _log(f"built {binary} in {time.perf_counter() - tic:.1f} s")
+    if args.run:
+        out = codegen.run_harness(manifest)
+        print(json.dumps(out, indent=1))
+        return EXIT_OK if out.get("status") == "converged" else EXIT_NOT_CONVERGED
+    print(manifest.out_dir / "manifest.json")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench}[args.command](args)
+        commands = {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen}
+        return commands[args.command](args)
     except SystemExit as stop:  # --help, --version
         return stop.code if isinstance(stop.code, int) else EXIT_OK
     except ScenarioError as err:

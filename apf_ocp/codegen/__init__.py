@@ -19,7 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .. import __version__
+from ..version import __version__
 from ..errors import ScenarioError
 from .build import build, casadi_dir, linked_libraries
 from .exports import METHODS, SOLVERS, export

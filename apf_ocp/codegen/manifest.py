@@ -17,7 +17,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .. import __version__
+from ..version import __version__
 from ..model import compile_model
 
 TEMPLATES = Path(__file__).with_name("templates")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .. import __version__
+from ..version import __version__
 from .exports import Export, renamed
 from .manifest import TEMPLATES
 

@@ -319,12 +319,13 @@ class SailInversion:
         return u, bool(int(solved)), self.STARTS * self.ITERATIONS
 
 
-def run_apf(scenario, progress=None, **options):
-    """``solve(scenario, "apf")``: the baseline APF in closed loop; a :class:`~apf_ocp.results.Result`."""
+def run_apf(scenario, progress=None, functions=None, **options):
+    """``solve(scenario, "apf")``: the baseline APF in closed loop; a :class:`~apf_ocp.results.Result`.
+    ``functions`` may hold the law's Function ``apf_law`` (e.g. generated C)."""
     if options:
         raise ScenarioError(f"unknown option(s) for method apf: {', '.join(sorted(options))}", source="<python>")
     tic = time.perf_counter()
     model = compile_model(scenario)
-    law = APFGuidance(model)
+    law = APFGuidance(model, function=(functions or {}).get("apf_law"))
     settings = {"apf": {**asdict(scenario.apf), "knowledge_scale": scenario.apf.knowledge_scale}}
     return run_law("apf", model, law, time.perf_counter() - tic, progress, settings)

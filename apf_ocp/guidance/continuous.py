@@ -64,7 +64,7 @@ class ContinuousGuidance(Law):
     """``law(t, x) -> u`` for Eq. 3.13, held for continuous.dt; records phi_v at
     every update (``phi_v``)."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, function: ca.Function | None = None):
         if not isinstance(scenario.vehicle, Motorboat):
             raise ScenarioError("continuous control needs a fully actuated vehicle (motorboat), not "
                                 f"{scenario.vehicle.kind}", "vehicle.type", scenario.source)
@@ -72,7 +72,7 @@ class ContinuousGuidance(Law):
         self.hold = cont.dt
         self.model = control_model(scenario)
         limit = scenario.vehicle.accel_max if cont.saturate else math.inf
-        self.fn = continuous_control_function(self.model, cont.kd, limit)
+        self.fn = function if function is not None else continuous_control_function(self.model, cont.kd, limit)
         self.phi_v = []
         self.counters = {"steps": 0, "saturated": 0}
         self.limit = limit
@@ -90,13 +90,13 @@ class ContinuousGuidance(Law):
         return {"phi_v": self.phi_v[:n_controls]}
 
 
-def run_continuous(scenario, progress=None, **options):
-    """``solve(scenario, "continuous")``."""
+def run_continuous(scenario, progress=None, functions=None, **options):
+    """``solve(scenario, "continuous")``; ``functions`` may hold ``continuous_control``."""
     if options:
         raise ScenarioError(f"unknown option(s) for method continuous: {', '.join(sorted(options))}",
                             source="<python>")
     tic = time.perf_counter()
     plant = compile_model(scenario)
-    law = ContinuousGuidance(scenario)
+    law = ContinuousGuidance(scenario, (functions or {}).get("continuous_control"))
     return run_law("continuous", plant, law, time.perf_counter() - tic, progress,
                    {"continuous": asdict(scenario.continuous)})

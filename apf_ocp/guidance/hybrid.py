@@ -317,7 +317,7 @@ class HybridGuidance(Law):
 
     stops_at_goal = True
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, functions=None):
         self.scenario = scenario
         tic = time.perf_counter()
         if not scenario.vehicle.has_velocity_state:
@@ -328,9 +328,12 @@ class HybridGuidance(Law):
                                 f"{scenario.apf.dt:g} s per hybrid step (at most {MAX_FALLBACK_STEPS:g}) and "
                                 f"{scenario.mission.t_max / scenario.apf.dt:.3g} in a run (at most {MAX_STEPS:.0e})",
                                 "apf.dt", scenario.source)
+        functions = functions or {}
         self.plant = compile_model(scenario)
-        self.apf = APFGuidance(self.plant)
+        self.apf = APFGuidance(self.plant, function=functions.get("apf_law"))
         self.rh = ThesisRH(scenario) if scenario.hybrid.formulation == "thesis" else SoundRH(scenario)
+        if "rh_update" in functions:  # e.g. generated C (apf_ocp.codegen)
+            self.rh.function = functions["rh_update"]
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0}
         self.compute_times = []
@@ -388,9 +391,9 @@ class HybridGuidance(Law):
         return np.asarray(u, float)
 
 
-def run_hybrid(scenario, progress=None, **options):
-    """``solve(scenario, "hybrid")``."""
+def run_hybrid(scenario, progress=None, functions=None, **options):
+    """``solve(scenario, "hybrid")``; ``functions`` may hold ``rh_update`` and ``apf_law``."""
     if options:
         raise ScenarioError(f"unknown option(s) for method hybrid: {', '.join(sorted(options))}", source="<python>")
-    law = HybridGuidance(scenario)
+    law = HybridGuidance(scenario, functions)
     return run_law("hybrid", law.plant, law, law.build_s, progress, {"hybrid": asdict(scenario.hybrid)})

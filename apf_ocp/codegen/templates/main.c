@@ -285,7 +285,8 @@ int main(int argc, char** argv) {
             st = (pe <= @UNAME@_GOAL_TOL && fs <= @UNAME@_SPEED_TOL) ? "converged" : "not_converged";
         printf("{\n  \"method\": \"@METHOD@\",\n  \"scenario\": \"@SCENARIO@\",\n  \"backend\": \"c\",\n");
         printf("  \"status\": \"%s\",\n  \"ended\": \"%s\",\n  \"message\": \"%s\",\n", st, ended, detail);
-        printf("  \"t_f\": %.17g,\n", t);
+        /* the OCP's t_f is its plan's; where its replay on the plant ended is in "replay" */
+        printf("  \"t_f\": %.17g,\n", @UNAME@_METHOD == 3 ? info->t_f : t);
         printf("  \"final_state\": {\"x\": %.17g, \"y\": %.17g, \"vx\": %.17g, \"vy\": %.17g},\n", x[0], x[1], vel[0], vel[1]);
         printf("  \"state\": [");
         for (i = 0; i < NX; ++i) printf("%s%.17g", i ? ", " : "", x[i]);
@@ -306,8 +307,8 @@ int main(int argc, char** argv) {
         printf("  \"kkt\": {\"primal_violation\": %.6g, \"dual_residual\": %.6g}", info->primal_violation,
                info->dual_residual);
         if (@UNAME@_METHOD == 3)
-            printf(",\n  \"plan\": {\"ok\": %s, \"t_f\": %.17g, \"solve_us\": %.6g}", last_status == 0 ? "true" : "false",
-                   info->t_f, 1e6 * info->last_update_s);
+            printf(",\n  \"plan\": {\"ok\": %s, \"t_f\": %.17g, \"solve_us\": %.6g},\n  \"replay\": {\"t_f\": %.17g, "
+                   "\"ended\": \"%s\"}", last_status == 0 ? "true" : "false", info->t_f, 1e6 * info->last_update_s, t, ended);
         if (traj) {
             long j;
             const char* names[3] = {"t", "x", "y"};
