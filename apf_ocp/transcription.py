@@ -124,6 +124,9 @@ class MultipleShooting:
             lbg.extend(lo)
             ubg.extend(hi)
 
+        mapped = None
+        if symbolic == "MX":  # all stages in one mapped call: its derivatives are loops in C, not N copies
+            mapped = ca.horzsplit(stage_fn.map(N)(ca.horzcat(*Z[:N]), ca.horzcat(*U)))
         for k in range(N + 1):  # stage-wise: z_k, u_k; then stage k's constraints
             self._z_index.append(range(len(lbw), len(lbw) + self.nz))
             w.append(Z[k])
@@ -139,7 +142,8 @@ class MultipleShooting:
             lbw += list(lbu)
             ubw += list(ubu)
             first = len(lbg)
-            add_g(Z[k + 1] - stage_fn(Z[k], U[k]), [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
+            F = stage_fn(Z[k], U[k]) if mapped is None else mapped[k]
+            add_g(Z[k + 1] - F, [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
             if path_fn is not None:
                 gk = path_fn(U[k])
                 add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())

@@ -3,7 +3,8 @@
    Runs @NAME@ against the generated true plant (@NAME@_plant.c) with the end rules of
    apf_ocp.simulate.simulate: the finish line (ended exactly on it), the goal, t_max, a bank or
    an island along the RK4 substeps (ended exactly at the contact), a state that stops being finite.
-   Prints a Result-shaped JSON on stdout.  Usage: closed_loop [--trajectory] */
+   Prints a Result-shaped JSON on stdout.  Usage: closed_loop [--trajectory] [--repeat N]
+   (--repeat: reset, which solves the OCP's plan, N times; its median is plan.solve_us) */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -158,7 +159,8 @@ static double maximum(const double* v, long n) {
 int main(int argc, char** argv) {
     @NAME@_fn pf[4] = {@UNAME@_FN(@NAME@_plant_step_path), @UNAME@_FN(@NAME@_plant_step),
                         @UNAME@_FN(@NAME@_plant_velocity), @UNAME@_FN(@NAME@_plant_limits)};
-    int trajectory = argc > 1 && strcmp(argv[1], "--trajectory") == 0;
+    int trajectory = 0, repeat = 1, a;
+    double solve_median = 0.0;
     @NAME@_workspace* ws;
     const @NAME@_info* info;
     double x[NX], x_next[NX], xh[NX], cmd[NU], u[NU], v[2], P[2 * (S + 1)];
@@ -169,13 +171,29 @@ int main(int argc, char** argv) {
     const char* ended = "t_max";
     char detail[256] = "";
     int status = 0, i, last_status = 0;
+    for (a = 1; a < argc; ++a) {
+        if (strcmp(argv[a], "--trajectory") == 0) trajectory = 1;
+        else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc) repeat = atoi(argv[++a]);
+        else { fprintf(stderr, "usage: %s [--trajectory] [--repeat N]\n", argv[0]); return 2; }
+    }
+    if (repeat < 1) repeat = 1;
     memcpy(plant.fns, pf, sizeof(pf));
     if (@NAME@_scratch_init(&plant.scratch, plant.fns, 4)) { fprintf(stderr, "plant: out of memory\n"); return 2; }
     ws = @NAME@_create();
     if (!ws) { fprintf(stderr, "@NAME@_create failed\n"); return 2; }
     memcpy(x, @NAME@_X0, sizeof(x));
-    last_status = @NAME@_reset(ws, x);
     info = @NAME@_get_info(ws);
+    {   /* --repeat N: the reset (the OCP's solve) N times, for its median time */
+        double* times = (double*) calloc((size_t) repeat, sizeof(double));
+        if (!times) return 2;
+        for (a = 0; a < repeat; ++a) {
+            double t0 = now();
+            last_status = @NAME@_reset(ws, x);
+            times[a] = now() - t0;
+        }
+        solve_median = median(times, repeat);
+        free(times);
+    }
     if (@UNAME@_METHOD == 3) {  /* the OCP's plan played open loop for its own length */
         t_max = info->t_f;
         cap = (long) @UNAME@_NODES * @UNAME@_SPLIT + 16;
@@ -308,7 +326,7 @@ int main(int argc, char** argv) {
                info->dual_residual);
         if (@UNAME@_METHOD == 3)
             printf(",\n  \"plan\": {\"ok\": %s, \"t_f\": %.17g, \"solve_us\": %.6g},\n  \"replay\": {\"t_f\": %.17g, "
-                   "\"ended\": \"%s\"}", last_status == 0 ? "true" : "false", info->t_f, 1e6 * info->last_update_s, t, ended);
+                   "\"ended\": \"%s\"}", last_status == 0 ? "true" : "false", info->t_f, 1e6 * solve_median, t, ended);
         if (traj) {
             long j;
             const char* names[3] = {"t", "x", "y"};
