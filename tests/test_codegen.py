@@ -99,9 +99,11 @@ def test_hybrid_harness_fatrop_captures_the_goal_as_python(out, u_max):
     assert c["update_median_us"] > 0 and c["workspace_bytes"] > 0
 
 
-def test_sqpmethod_export_links_only_libc_and_libm_and_captures_the_goal(out):
-    sc = apf_ocp.load_scenario(MOTORBOAT)
-    manifest, c = harness(sc, "hybrid", out / "hybrid-sqp", solver="sqpmethod", qpsol="qrqp")
+@pytest.mark.parametrize("qpsol", ["qrqp", "daqp"])
+def test_sqpmethod_export_links_only_libc_and_libm_and_captures_the_goal(out, qpsol):
+    """qrqp is generated C; daqp is linked statically from the casadi wheel."""
+    sc = apf_ocp.load_scenario(MOTORBOAT, [f"hybrid.qpsol='{qpsol}'"])
+    manifest, c = harness(sc, "hybrid", out / f"hybrid-sqp-{qpsol}", solver="sqpmethod", qpsol=qpsol)
     libs = codegen.linked_libraries(manifest.binary)
     allowed = ("libc.so", "libm.so", "libgcc_s.so", "ld-linux")
     assert libs and all(name.startswith(allowed) for name in libs), libs
@@ -202,7 +204,7 @@ def test_export_has_the_documented_files_and_api(tmp_path):
     assert "#define BOAT_KKT_PRIMAL_TOL 1e-05" in config
 
 
-def test_export_builds_with_make(tmp_path):
+def test_export_builds_with_make_and_cmake(tmp_path):
     if shutil.which("make") is None:
         pytest.skip("no make")
     m = codegen.generate(apf_ocp.load_scenario(MOTORBOAT), "apf", tmp_path)
@@ -211,6 +213,15 @@ def test_export_builds_with_make(tmp_path):
     out = json.loads(subprocess.run([str(tmp_path / "bin" / "closed_loop")], capture_output=True,
                                     text=True).stdout)
     assert out["t_f"] == pytest.approx(apf_ocp.solve(apf_ocp.load_scenario(MOTORBOAT), "apf").t_f, abs=1e-9)
+    if shutil.which("cmake") is None:
+        return
+    build = tmp_path / "cmake-build"
+    build.mkdir()
+    for cmd in (["cmake", "..", "-DCMAKE_BUILD_TYPE=Release"], ["cmake", "--build", "."]):
+        run = subprocess.run(cmd, cwd=build, capture_output=True, text=True)
+        assert run.returncode == 0, run.stdout + run.stderr
+    again = json.loads(subprocess.run([str(build / "closed_loop")], capture_output=True, text=True).stdout)
+    assert again["t_f"] == out["t_f"]
 
 
 # ------------------------------------------------------------------ bad input

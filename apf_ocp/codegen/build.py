@@ -45,7 +45,7 @@ def build(manifest, cc: str | None = None, cflags=None):
     name = manifest.name
     law_bytes = manifest.files.get(f"{name}_law.c", 0)
     if not cflags:
-        cflags = ["-O1" if law_bytes > s.get("large_file_bytes", 4_000_000) else "-O2"]
+        cflags = ["-O1" if law_bytes > s.get("large_file_bytes", 1_500_000) else "-O2"]
     key = {"cc": cc, "cflags": list(cflags), "hash": manifest.hash}
     binary, library = out / "bin" / "closed_loop", out / "lib" / f"lib{name}.so"
     if manifest.build.get("key") == key and binary.is_file() and library.is_file():
