@@ -150,6 +150,13 @@ def _read_current(t: _Table):
     else:
         clean = string if cls is F.ExpressionField else number  # the field checks the range itself
         kw = {}
+        if not t.has("profile"):  # keys of another profile with the default one: say which to choose
+            for k in PROFILE_KEYS:
+                if t.has(k) and k not in _profile_keys(cls):
+                    owners = [name for name, c in PROFILE_FIELDS.items() if c is not None and k in _profile_keys(c)]
+                    raise ScenarioError(f"belongs to profile {' or '.join(map(repr, owners))}, but the profile is "
+                                        f"{profile!r} (the default{' with a width' if width is not None else ''}): "
+                                        f"set {t.key('profile')}", t.key(k))
         for field in dataclasses.fields(cls):
             if field.name == "width":
                 if width is None:

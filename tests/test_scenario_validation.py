@@ -369,3 +369,15 @@ def test_expression_profile_in_a_file(tmp_path, u):
         assert isinstance(sc.current, apf_ocp.ExpressionField) and sc.width == 200.0
     else:
         _raises(path, None, "stream.u")
+
+
+def test_expression_keys_without_a_profile_say_which_profile_to_set(sailboat_data):
+    """u/v given with a width but no profile: the default (parabolic) would ask for u_max;
+    the error names the key, the profile it belongs to and the key to set."""
+    data = dict(sailboat_data)
+    data["stream"] = {"width": 200.0, "u": "0.5", "v": "0"}
+    with pytest.raises(apf_ocp.ScenarioError, match=r"stream\.u: belongs to profile 'uniform' or 'expression'.*"
+                                                     r"set stream\.profile"):
+        apf_ocp.scenario_from_dict(data)
+    data["stream"] = {"width": 200.0, "u": "0.5", "v": "0", "profile": "expression"}
+    assert apf_ocp.scenario_from_dict(data).current.velocity(1.0, 2.0)[0] == 0.5

@@ -18,13 +18,15 @@ def casadi_dir() -> str:
     return os.path.dirname(ca.__file__)
 
 
+def library_flag(lib: str) -> str:
+    """The linker flag of a solver library: the static archives by file name."""
+    return f"-l:lib{lib}.a" if lib.endswith(("stat", "static")) else f"-l{lib}"
+
+
 def _lib_flags(libraries) -> list:
     flags = []
     if libraries:
-        flags += [f"-L{casadi_dir()}"]
-        for lib in libraries:
-            flags.append(f"-l:lib{lib}.a" if lib.endswith(("stat", "static")) else f"-l{lib}")
-        flags.append(f"-Wl,-rpath,{casadi_dir()}")
+        flags += [f"-L{casadi_dir()}", *map(library_flag, libraries), f"-Wl,-rpath,{casadi_dir()}"]
     return flags + ["-lm"]
 
 
