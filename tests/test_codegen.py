@@ -264,3 +264,21 @@ def test_exports_only_what_a_method_needs():
     assert list(export(sc, "apf").law) == ["apf_law"]
     assert list(export(sc, "hybrid").law) == ["rh_update", "apf_law"]
     assert set(export(sc, "ocp").plant) == {"plant_step_path", "plant_step", "plant_velocity", "plant_limits"}
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="no valgrind")
+@pytest.mark.parametrize("solver", ["fatrop", "sqpmethod"])
+def test_the_step_allocates_nothing(tmp_path, solver):
+    """A run with four times the RH updates makes as many heap allocations: every
+    allocation (ours, the generated checkout's, the solver's own) happens once."""
+    m = codegen.generate(apf_ocp.load_scenario(MOTORBOAT), "hybrid", tmp_path, codegen.CodegenSettings(solver=solver))
+    codegen.build(m)
+    counts = {}
+    for t_max in (5, 20):
+        run = subprocess.run(["valgrind", str(m.binary), "--t-max", str(t_max)], capture_output=True, text=True,
+                             timeout=300)
+        line = next(x for x in run.stderr.splitlines() if "total heap usage" in x)
+        counts[t_max] = (int(line.split("usage:")[1].split("allocs")[0].replace(",", "")),
+                         json.loads(run.stdout)["updates"])
+    assert counts[20][1] >= 4 * counts[5][1] > 0
+    assert counts[20][0] == counts[5][0], counts

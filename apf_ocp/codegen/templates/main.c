@@ -3,8 +3,9 @@
    Runs @NAME@ against the generated true plant (@NAME@_plant.c) with the end rules of
    apf_ocp.simulate.simulate: the finish line (ended exactly on it), the goal, t_max, a bank or
    an island along the RK4 substeps (ended exactly at the contact), a state that stops being finite.
-   Prints a Result-shaped JSON on stdout.  Usage: closed_loop [--trajectory] [--repeat N]
-   (--repeat: reset, which solves the OCP's plan, N times; its median is plan.solve_us) */
+   Prints a Result-shaped JSON on stdout.  Usage: closed_loop [--trajectory] [--repeat N] [--t-max SECONDS]
+   (--repeat: reset, which solves the OCP's plan, N times; its median is plan.solve_us;
+    --t-max: end the run there instead of at mission.t_max) */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -174,7 +175,8 @@ int main(int argc, char** argv) {
     for (a = 1; a < argc; ++a) {
         if (strcmp(argv[a], "--trajectory") == 0) trajectory = 1;
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc) repeat = atoi(argv[++a]);
-        else { fprintf(stderr, "usage: %s [--trajectory] [--repeat N]\n", argv[0]); return 2; }
+        else if (strcmp(argv[a], "--t-max") == 0 && a + 1 < argc) t_max = atof(argv[++a]);
+        else { fprintf(stderr, "usage: %s [--trajectory] [--repeat N] [--t-max SECONDS]\n", argv[0]); return 2; }
     }
     if (repeat < 1) repeat = 1;
     memcpy(plant.fns, pf, sizeof(pf));
