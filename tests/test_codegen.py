@@ -269,16 +269,16 @@ def test_exports_only_what_a_method_needs():
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="no valgrind")
 @pytest.mark.parametrize("solver", ["fatrop", "sqpmethod"])
 def test_the_step_allocates_nothing(tmp_path, solver):
-    """A run with four times the RH updates makes as many heap allocations: every
-    allocation (ours, the generated checkout's, the solver's own) happens once."""
+    """A run of 20 s makes as many heap allocations as a run of no step at all: every
+    allocation (ours, the generated checkout's, the solver's own) happens in create."""
     m = codegen.generate(apf_ocp.load_scenario(MOTORBOAT), "hybrid", tmp_path, codegen.CodegenSettings(solver=solver))
     codegen.build(m)
     counts = {}
-    for t_max in (5, 20):
+    for t_max in (0, 20):
         run = subprocess.run(["valgrind", str(m.binary), "--t-max", str(t_max)], capture_output=True, text=True,
                              timeout=300)
         line = next(x for x in run.stderr.splitlines() if "total heap usage" in x)
         counts[t_max] = (int(line.split("usage:")[1].split("allocs")[0].replace(",", "")),
                          json.loads(run.stdout)["updates"])
-    assert counts[20][1] >= 4 * counts[5][1] > 0
-    assert counts[20][0] == counts[5][0], counts
+    assert counts[0][1] == 0 and counts[20][1] >= 20
+    assert counts[20][0] == counts[0][0], counts

@@ -51,6 +51,8 @@ typedef struct {
     double t_f;             /* OCP: the plan's final time [s] */
 } @NAME@_info;
 
+/* Allocates everything and sets the solver up (a dry run of the RH update; the OCP solves its
+   plan from the scenario's start), so that no step allocates.  NULL when out of memory. */
 @NAME@_workspace* @NAME@_create(void);
 void @NAME@_free(@NAME@_workspace* ws);
 /* Start a run from state x0: clears the law's memory and plan (the OCP solves its plan). */

@@ -39,6 +39,10 @@ static double @NAME@_now(void) {
     return (double) ts.tv_sec + 1e-9 * (double) ts.tv_nsec;
 }
 
+#if @UNAME@_METHOD == METHOD_HYBRID
+static void @NAME@_update(@NAME@_workspace* ws, const double* state);
+#endif
+
 @NAME@_workspace* @NAME@_create(void) {
     @NAME@_workspace* ws = (@NAME@_workspace*) calloc(1, sizeof(@NAME@_workspace));
     if (!ws) return NULL;
@@ -56,7 +60,12 @@ static double @NAME@_now(void) {
         @NAME@_free(ws);
         return NULL;
     }
+#if @UNAME@_METHOD == METHOD_HYBRID
+    /* a dry run of the RH update, so the solver sets up its own memory here and not in the first step */
     @NAME@_reset(ws, @NAME@_X0);
+    @NAME@_update(ws, @NAME@_X0);
+#endif
+    @NAME@_reset(ws, @NAME@_X0);  /* the OCP solves its plan from the scenario's start */
     return ws;
 }
 
@@ -110,12 +119,13 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 #endif
 #if @UNAME@_METHOD == METHOD_OCP
     {   /* the plan: the minimum-time NLP from x0, started from the guess baked in at generation */
-        double t_f, ok, viol, dual, t0 = @NAME@_now();
+        double t_f = 0.0, ok = 0.0, viol = NAN, dual = NAN, t0 = @NAME@_now();
         const double* in[2];
         double* out[6];
         in[0] = x0; in[1] = @NAME@_W0;
         out[0] = &t_f; out[1] = ws->states; out[2] = ws->controls; out[3] = &ok; out[4] = &viol; out[5] = &dual;
-        if (@NAME@_call(&ws->scratch, &ws->fns[0], in, 2, out, 6)) ok = 0;
+        if (@NAME@_call(&ws->scratch, &ws->fns[0], in, 2, out, 6) || !(t_f > 0.0)) ok = 0;
+        if (!(t_f > 0.0)) t_f = 0.0;  /* no plan: hold 0, every step returns PLAN_FAILED */
         ws->info.last_update_s = @NAME@_now() - t0;
         ws->info.updates = 1;
         ws->info.t_f = t_f; ws->info.primal_violation = viol; ws->info.dual_residual = dual;
