@@ -45,9 +45,17 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="OUT", help="write the result JSON here (default: print it)")
     s.add_argument("--plot", metavar="OUT.png", help="draw the trajectory over current and potential contours")
     s.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
-    b = sub.add_parser("bench", help="time the OCP and the APF on the thesis cases (medians, build apart)")
-    b.add_argument("--quick", action="store_true", help="fewer repeats, no scaling study")
-    b.add_argument("--json", metavar="OUT", help="write the timings as JSON here")
+    b = sub.add_parser("bench", help="benchmark cases x methods x variants from a spec (medians, build apart)",
+                       epilog="docs/benchmarks.md: the spec, the records, the baseline. Exit 3: slower than "
+                              "--baseline beyond the noise threshold.")
+    b.add_argument("spec", nargs="?", default=None, help="spec TOML (default: benchmarks/thesis.toml)")
+    b.add_argument("--out", default="bench", metavar="DIR", help="output folder (default: bench)")
+    b.add_argument("--baseline", metavar="OLD.json", help="compare with an earlier results.json; exit 3 if slower")
+    b.add_argument("--noise", type=float, default=None, help="relative threshold for --baseline (spec's, or 0.25)")
+    b.add_argument("--min-change", type=float, default=None, metavar="SECONDS",
+                   help="absolute threshold for --baseline (spec's, or 0.002 s)")
+    b.add_argument("--quick", action="store_true", help="the spec's [quick] variant: fewer repeats and records")
+    b.add_argument("--json", metavar="OUT", help="also write results.json here")
     c = sub.add_parser("codegen", help="export a method as C (law, harness, Makefile); --build compiles it",
                        epilog="docs/codegen.md: the C API, cross-compiling, sizes and times")
     c.add_argument("scenario", help="scenario TOML file")
@@ -213,14 +221,28 @@ def cmd_reproduce(args) -> int:
 
 def cmd_bench(args) -> int:
     import json
-    from .bench import format_suite, run_suite
+    from .benchmark import EXIT_SLOWER, default_spec_path, load_spec, run_spec
     from .results import write_text_atomic
     if args.json:
         _check_output_path(args.json, "--json")
-    out = run_suite(quick=args.quick, log=_log)
+    _check_output_folder(args.out, "--out")
+    for option, value in (("--noise", args.noise), ("--min-change", args.min_change)):
+        if value is not None and not (value >= 0 and value < float("inf")):
+            raise ScenarioError(f"must be a number >= 0, not {value}", option, "apf-ocp")
+    spec = load_spec(args.spec or default_spec_path())
+    if args.baseline:
+        from .benchmark.baseline import load_baseline
+        load_baseline(args.baseline)  # bad input before any work
+    run = run_spec(spec, args.out, quick=args.quick, baseline=args.baseline, noise=args.noise,
+                   min_change_s=args.min_change, log=_log)
     if args.json:
-        write_text_atomic(args.json, json.dumps(out, indent=1) + "\n")
-    print(format_suite(out))
+        write_text_atomic(args.json, json.dumps(run, indent=1, default=str) + "\n")
+    print(os.path.join(args.out, "report.md"))
+    if run.get("interrupted"):
+        return EXIT_INTERRUPTED
+    if run.get("baseline", {}).get("slower"):
+        _log(f"slower than {args.baseline} beyond the noise threshold: {run['baseline']['slower']} record(s)")
+        return EXIT_SLOWER
     return EXIT_OK
 
 

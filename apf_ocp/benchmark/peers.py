@@ -1,0 +1,148 @@
+"""Peers: other methods and libraries that solve the same minimum-time OCP, as plugins.
+
+``PEERS[name](scenario) -> dict(t_f, success, build_s, solve_s, iterations, note)``.
+Each reads the scenario it is given (start, goal, stream, sandbars, wind, drag
+bound, ``ocp.nodes``) and refuses, with ValueError, one it cannot express.
+Their t_f is recorded beside their time, so a fast wrong answer shows.
+
+- ``thesis_port``: the thesis's own method, Listings B.4-B.6 (fmincon's SQP on a
+  single-shooting transcription with finite differences), ported to SciPy's
+  SLSQP.  Its dynamics are Listing B.6's closed form: a parabolic stream, no
+  sandbars (as the Listings), so on Table 3.1 it solves a slightly different problem.
+- ``rockit``: the same OCP written in rockit (MultipleShooting, IPOPT), with the
+  sandbars in its dynamics (optional extra ``[peers]``).  Run in a fresh process.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..fields import ParabolicStream, Sandbar, SumField
+from ..vehicles import Sailboat
+
+
+def _sailboat_on_a_stream(scenario):
+    """(stream, sandbars, wind, vehicle) of a sailboat on a parabolic stream, or ValueError."""
+    parts = scenario.current.parts if isinstance(scenario.current, SumField) else (scenario.current,)
+    streams = [p for p in parts if isinstance(p, ParabolicStream)]
+    bars = [p for p in parts if isinstance(p, Sandbar)]
+    if len(streams) != 1 or len(streams) + len(bars) != len(parts):
+        raise ValueError("the peers model a parabolic stream with sandbars")
+    if not isinstance(scenario.vehicle, Sailboat) or scenario.wind is None:
+        raise ValueError("the peers model the Appendix A sailboat in a wind")
+    if scenario.mission.start_velocity != (0.0, 0.0) or scenario.mission.goal_velocity != (0.0, 0.0):
+        raise ValueError("the peers go from rest to rest")
+    return streams[0], bars, scenario.wind, scenario.vehicle
+
+
+def listing_b6_states(z, N, A, h, u_max, w_max, beta_deg, dx=0.0):
+    """Listing B.6's recursion; returns x, y, u_sw, v_sw (each N+1)."""
+    theta, dy, tf = z[:N], z[N:2 * N], z[-1]
+    dT = tf / N
+    C = w_max * np.cos(np.radians(theta - beta_deg))
+    sinT, cosT = np.sin(np.radians(theta)), np.cos(np.radians(theta))
+    x, y = np.empty(N + 1), np.empty(N + 1)
+    u, v = np.empty(N + 1), np.empty(N + 1)
+    x[0], y[0], u[0], v[0] = A[0], A[1], 0.0, 0.0
+    vrm = u_max
+    for i in range(N):
+        csin = C[i] * sinT[i]
+        u[i + 1] = u[i] + dT * (C[i] * cosT[i] - dx)
+        v[i + 1] = v[i] + dT * (csin - dy[i])
+        x[i + 1] = (x[i] + dT * (u[i] + (dT / 2) * (C[i] * cosT[i] - dx)) + (4 * vrm / h ** 2) * (
+            dT ** 4 * ((dy[i] * v[i]) / 4 - (csin * v[i]) / 4)
+            + h * ((csin / 6 - dy[i] / 6) * dT ** 3 + (v[i] * dT ** 2) / 2 + y[i] * dT)
+            - dT ** 3 * (v[i] ** 2 / 3 - (dy[i] * y[i]) / 3 + (csin * y[i]) / 3)
+            - dT * y[i] ** 2
+            - dT ** 5 * ((csin ** 2) / 20 - (csin * dy[i]) / 10 + dy[i] ** 2 / 20)
+            - dT ** 2 * v[i] * y[i]))
+        y[i + 1] = y[i] + dT * (v[i] + (dT / 2) * (csin - dy[i]))
+    return x, y, u, v
+
+
+def solve_thesis_port(N=30, A=(80.0, 0.0), B=(120.0, 200.0), h=200.0, u_max=10.0, w_max=10.0,
+                      beta_deg=130.0, z0=None, drag_max=2.0, maxiter=1000):
+    """Listings B.4-B.6 with SLSQP (forward differences, as fmincon by default)."""
+    from scipy.optimize import minimize
+
+    if z0 is None:  # Listing B.4's initial guess
+        z0 = np.concatenate([110.0 * np.ones(N), 5.0 * np.ones(N), [18.0]])
+    lb = np.concatenate([(beta_deg - 90) * np.ones(N), np.zeros(N), [0.0]])
+    ub = np.concatenate([(beta_deg + 90) * np.ones(N), drag_max * np.ones(N), [200.0]])
+    z0 = np.clip(z0, lb, ub)  # fmincon moves an infeasible x0 into the bounds too
+
+    def constraints(z):
+        x, y, u, v = listing_b6_states(z, N, A, h, u_max, w_max, beta_deg)
+        return np.array([y[-1] - B[1], x[-1] - B[0], u[-1], v[-1]])
+
+    tic = time.perf_counter()
+    res = minimize(lambda z: z[-1], z0, method="SLSQP", bounds=list(zip(lb, ub)),
+                   jac=lambda z: np.eye(1, len(z), len(z) - 1).ravel(),
+                   constraints=[{"type": "eq", "fun": constraints}],
+                   options={"maxiter": maxiter, "ftol": 1e-10})
+    solve_s = time.perf_counter() - tic
+    viol = float(np.max(np.abs(constraints(res.x))))
+    return {"t_f": float(res.x[-1]), "success": bool(res.success) and viol < 1e-4, "iterations": int(res.nit),
+            "solve_s": solve_s, "build_s": 0.0, "max_violation": viol, "message": str(res.message)}
+
+
+def thesis_port(scenario) -> dict:
+    stream, bars, wind, boat = _sailboat_on_a_stream(scenario)
+    out = solve_thesis_port(N=scenario.ocp.nodes, A=scenario.start, B=scenario.goal, h=stream.width,
+                            u_max=stream.u_max, w_max=wind.speed, beta_deg=math.degrees(wind.direction),
+                            drag_max=boat.drag_max)
+    out["note"] = "Listing B.6's dynamics: no sandbars" if bars else "Listing B.6's dynamics"
+    return out
+
+
+def rockit_peer(scenario) -> dict:
+    """The scenario's OCP in rockit: from the first rockit call to the end of its first solve."""
+    import casadi as ca
+    from rockit import FreeTime, MultipleShooting, Ocp
+
+    stream, bars, wind, boat = _sailboat_on_a_stream(scenario)
+    tic = time.perf_counter()
+    W, beta, h = wind.speed, wind.direction, stream.width
+    (ax, ay), (bx, by) = scenario.start, scenario.goal
+    t_guess = 15.0
+    ocp = Ocp(T=FreeTime(t_guess))
+    x, y, vx, vy = (ocp.state() for _ in range(4))
+    theta, drag = ocp.control(), ocp.control()
+    current = 4 * stream.u_max * y * (h - y) / h ** 2
+    for b in bars:
+        current += b.u_max * ca.exp(-((x - b.xc) ** 2 / (2 * b.sigma_x ** 2) + (y - b.yc) ** 2 / (2 * b.sigma_y ** 2)))
+    push = W * ca.cos(theta - beta)
+    ocp.set_der(x, current + vx)
+    ocp.set_der(y, vy)
+    ocp.set_der(vx, push * ca.cos(theta))
+    ocp.set_der(vy, push * ca.sin(theta) - drag)
+    for s, v in ((x, ax), (y, ay), (vx, 0.0), (vy, 0.0)):
+        ocp.subject_to(ocp.at_t0(s) == v)
+    for s, v in ((x, bx), (y, by), (vx, 0.0), (vy, 0.0)):
+        ocp.subject_to(ocp.at_tf(s) == v)
+    half = math.radians(boat.sail_half_range_deg)
+    ocp.subject_to(beta - half <= (theta <= beta + half))
+    ocp.subject_to(0 <= (drag <= boat.drag_max))
+    ocp.subject_to(0 <= (y <= h))
+    ocp.subject_to(ocp.T >= 1e-3)
+    ocp.set_initial(x, ax + (bx - ax) * ocp.t / t_guess)
+    ocp.set_initial(y, ay + (by - ay) * ocp.t / t_guess)
+    ocp.set_initial(theta, beta)
+    ocp.add_objective(ocp.T)
+    ocp.solver("ipopt", {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8}})
+    ocp.method(MultipleShooting(N=scenario.ocp.nodes, M=1, intg="rk"))
+    build = time.perf_counter() - tic
+    tic2 = time.perf_counter()
+    try:
+        sol = ocp.solve()
+        t_f, ok, note = float(sol.value(ocp.T)), True, ""
+    except Exception as exc:  # rockit raises on a failed solve
+        t_f, ok, note = float("nan"), False, str(exc).splitlines()[0][:200]
+    return {"t_f": t_f, "success": ok, "build_s": build, "solve_s": time.perf_counter() - tic2,
+            "iterations": 0, "note": note or "rockit MultipleShooting, IPOPT, sandbars included"}
+
+
+#: name -> (function, whether it must run in a fresh process)
+PEERS = {"thesis_port": (thesis_port, False), "rockit": (rockit_peer, True)}
