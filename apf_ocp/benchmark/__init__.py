@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from .baseline import compare, load_baseline
-from .measure import measure, primary_time
+from .measure import measure as measure_record, primary_time
 from .output import SCHEMA_VERSION, environment, report, write_results
 from .plots import draw_all
 from .spec import BenchSpec, load_spec
@@ -75,7 +75,7 @@ def run_spec(spec: BenchSpec, out_dir, quick: bool = False, baseline=None, noise
             done = time.perf_counter() - start
             eta = f", about {_eta(done / i * (len(todo) - i))} to go" if i else ""
             log(f"bench [{i + 1}/{len(todo)}] {label} ({mode}, {repeats} repeats){eta}")
-            rec = measure(case, method, variant, size, repeats, spec.warmups, mode)
+            rec = measure_record(case, method, variant, size, repeats, spec.warmups, mode)
             run["records"].append(rec)
             t = primary_time(rec)
             log(f"    {rec['status']}, t_f {rec['t_f'] if rec['t_f'] is None else round(rec['t_f'], 4)}, "

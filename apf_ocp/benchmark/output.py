@@ -20,7 +20,6 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -43,32 +42,12 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _ipopt_version() -> str:
-    """IPOPT's version from its banner (printed by the C++ library on stdout)."""
-    x = ca.SX.sym("x")
-    solver = ca.nlpsol("v", "ipopt", {"x": x, "f": x ** 2}, {"print_time": False, "ipopt": {"print_level": 5,
-                                                                                             "max_iter": 0}})
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        sys.stdout.flush()
-        saved = os.dup(1)
-        os.dup2(tmp.fileno(), 1)
-        try:
-            solver(x0=1.0)
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-        tmp.seek(0)
-        text = tmp.read().decode(errors="replace")
-    for line in text.splitlines():
-        if "Ipopt version" in line:
-            return line.split("Ipopt version", 1)[1].strip().split(",")[0]
-    return "unknown"
-
-
-def _fatrop_version() -> str:
+def _library_version(stem: str) -> str:
+    """A solver library's version from its file name in the casadi wheel (libipopt.so.3.14.19)."""
     folder = os.path.dirname(ca.__file__)
-    names = sorted(f for f in os.listdir(folder) if f.startswith("libfatrop.so."))
-    return names[-1].replace("libfatrop.so.", "") if names else "unknown"
+    names = [f[len(stem) + 4:] for f in os.listdir(folder) if f.startswith(f"{stem}.so.")]
+    names = sorted(names, key=lambda v: [int(p) if p.isdigit() else 0 for p in v.split(".")])
+    return names[-1] if names else "unknown"
 
 
 def _git() -> tuple[str, bool]:
@@ -86,7 +65,7 @@ def _git() -> tuple[str, bool]:
 def environment() -> dict:
     commit, dirty = _git()
     return {"cpu": _cpu_model(), "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "casadi": ca.__version__, "ipopt": _ipopt_version(), "fatrop": _fatrop_version(),
+            "casadi": ca.__version__, "ipopt": _library_version("libipopt"), "fatrop": _library_version("libfatrop"),
             "platform": platform.platform(), "git_commit": commit, "git_dirty": dirty, "apf_ocp": __version__,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 

@@ -81,7 +81,9 @@ def solve_thesis_port(N=30, A=(80.0, 0.0), B=(120.0, 200.0), h=200.0, u_max=10.0
     res = minimize(lambda z: z[-1], z0, method="SLSQP", bounds=list(zip(lb, ub)),
                    jac=lambda z: np.eye(1, len(z), len(z) - 1).ravel(),
                    constraints=[{"type": "eq", "fun": constraints}],
-                   options={"maxiter": maxiter, "ftol": 1e-10})
+                   # an absolute forward-difference step (SciPy's default before 1.16): from Listing B.4's
+                   # guess, SciPy 1.17's relative step stalls at once ("positive directional derivative")
+                   options={"maxiter": maxiter, "ftol": 1e-10, "eps": 1.49e-8})
     solve_s = time.perf_counter() - tic
     viol = float(np.max(np.abs(constraints(res.x))))
     return {"t_f": float(res.x[-1]), "success": bool(res.success) and viol < 1e-4, "iterations": int(res.nit),
