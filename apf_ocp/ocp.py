@@ -63,17 +63,19 @@ class OCPProblem:
         return np.concatenate([start, goal])
 
 
-def build_ocp(scenario, relaxed: bool = False, symbolic: str = "SX", solver_options=None,
+def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solver_options=None,
               **overrides) -> OCPProblem:
     """Build the NLP once for ``scenario`` (its ``[ocp]`` settings, with ``overrides``
     as keyword arguments of :class:`~apf_ocp.settings.OCPSettings`).  ``symbolic``
-    = "MX" calls one stage Function per interval (small generated C);
+    ("SX" or "MX", default ``ocp.transcription``): "MX" calls one mapped stage
+    Function for all intervals (fast builds, small generated C);
     ``solver_options`` are passed to the NLP solver.
 
     ``relaxed`` builds the same OCP over the vehicle's convexified control set
     (:meth:`~apf_ocp.vehicles.Vehicle.relaxation`) instead.
     """
     settings = replace(scenario.ocp, **overrides) if overrides else scenario.ocp
+    symbolic = symbolic or settings.transcription
     tic = time.perf_counter()
     model = compile_model(scenario)
     scale = settings.knowledge_scale
@@ -188,7 +190,7 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
     how = strategy(problem)
     if how == "relaxed":
         seed, best, sols = relaxed_seed(problem, n)
-        sol = problem.nlp.solve(p, seed)
+        sol = problem.nlp.solve(p, seed, seeded=True)
         sol.extra["guess"] = f"from the relaxed optimum (t_f {best.t_f:.4f})"
         sols.append(sol)
         if sol.success or not best.success:
@@ -217,24 +219,35 @@ def relaxed_seed(problem: OCPProblem, starts: int):
     from ``starts`` guesses, its best optimum mapped back to the vehicle's controls
     on ``problem``'s grid, as a start for the original OCP."""
     relaxed = relaxed_problem(problem)
-    sols = _solve_guesses(relaxed, problem.parameters(), guesses(relaxed, starts), "relaxed: ")
+    sols = _solve_guesses(relaxed, problem.parameters(), guesses(relaxed, starts), "relaxed: ", agree=True)
     best = _best(sols)
     controls = problem.scenario.vehicle.relaxation(problem.scenario.wind).to_controls(best.controls)
     return problem.nlp.pack(best.states, controls, best.t_f), best, sols
 
 
-def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix=""):
+#: the relaxed multi-start stops when two successful starts reach the same t_f to this (relative)
+AGREE_RTOL = 1e-6
+
+
+def _solve_guesses(problem: OCPProblem, p, guesses_list, prefix="", agree=False):
+    """Solve from each guess; with ``agree``, stop once two successful solves reach the
+    same t_f (to AGREE_RTOL): the convexified problem has few local optima."""
     sols = []
     for label, guess in guesses_list:
         sol = problem.nlp.solve(p, guess)
         sol.extra["guess"] = prefix + label
         sols.append(sol)
+        if agree and sol.success and any(s is not sol and s.success and
+                                         abs(s.t_f - sol.t_f) <= AGREE_RTOL * abs(sol.t_f) for s in sols):
+            break
     return sols
 
 
 def seed_build_s(problem: OCPProblem) -> float:
-    """Build time of the NLPs the default solve adds (relaxed seed, coarse grid)."""
-    return sum(q.build_s for q in (problem.relaxed, problem.coarse) if q is not None)
+    """Build time of the NLPs the default solve adds (relaxed seed, coarse grid) and of
+    the solver instances built on first use."""
+    return problem.nlp.solver_build_s + sum(q.build_s + q.nlp.solver_build_s
+                                            for q in (problem.relaxed, problem.coarse) if q is not None)
 
 
 def _best(sols):

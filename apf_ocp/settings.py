@@ -188,10 +188,14 @@ class OCPSettings:
     stream only: the Listings' x-update ignores the sandbars).  ``solver`` is
     "ipopt", "fatrop" or "sqpmethod".  ``knows_current``: true (full), false (the
     thesis's "propagated OCP": plan without the current, apply open loop), or a
-    scale factor.  ``starts``: initial guesses tried (1 = the default guess only);
-    the best local optimum is returned.  ``banks`` keeps 0 <= y <= width.
+    scale factor.  ``starts``: initial guesses tried at most (1 = the default guess
+    only); the best local optimum is returned.  The convexified problem's search stops
+    early when two of its starts reach the same t_f (to 1e-6): it has few local optima.  ``banks`` keeps 0 <= y <= width.
     ``t_f_max`` [s] bounds the final time (Listing B.4 uses 200).
     ``free_final_x`` leaves the final x free (Section 3.3's trajectory matching).
+    ``transcription``: "SX" inlines every interval (the fastest solves in Python),
+    "MX" calls one mapped stage Function (builds about 3x faster, solves about 1.7x
+    slower per iteration; the better choice for one solve in a fresh process).
     """
     nodes: int = 30
     solver: str = "ipopt"
@@ -206,8 +210,10 @@ class OCPSettings:
     max_iter: int = 1000
     tol: float = 1e-8
     free_final_x: bool = False
+    transcription: str = "SX"
 
     def __post_init__(self):
+        _store(self, transcription=choice(self.transcription, "ocp.transcription", ("SX", "MX")))
         _store(self,
                nodes=integer(self.nodes, "ocp.nodes", lo=2, hi=5000),
                solver=choice(self.solver, "ocp.solver", OCP_SOLVERS),

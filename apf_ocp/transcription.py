@@ -36,6 +36,10 @@ SOLVER_DEFAULTS = {
                   "error_on_fail": False},
 }
 
+#: IPOPT options of the seeded instance: the start is an optimum of a nearby problem (the relaxed
+#: one), without multipliers; a small barrier and bound push keep it (Table 3.1: 7 iterations, not 16)
+IPOPT_SEEDED = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+
 #: IPOPT options of the warm-start instance: start at the given point and multipliers
 IPOPT_WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
               "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
@@ -170,8 +174,8 @@ class MultipleShooting:
         if solver == "fatrop":
             opts["equality"] = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
         self.nlp, self.options = nlp, opts
-        self.solver = ca.nlpsol("ocp", solver, nlp, opts)
-        self._warm_solver = None
+        self._solvers = {}  # kind -> nlpsol, each built on first use (solver_for)
+        self.solver_build_s = 0.0
         self.build_s = time.perf_counter() - tic
 
     # -- the stage API
@@ -270,19 +274,32 @@ class MultipleShooting:
         t_f = self.fixed_time if self.fixed_time is not None else float(w[self._z_index[0].stop - 1])
         return states, controls, t_f
 
+    @property
+    def solver(self):
+        """The NLP solver with its default options (built on first use)."""
+        return self.solver_for("cold")
+
     def warm_solver(self):
-        """The solver set up for warm starts: for IPOPT an instance that starts from
-        the given point and multipliers, built once, on first use; the solver itself
-        for the others."""
-        if self.solver_name != "ipopt":
-            # fatrop and sqpmethod start from the given point and multipliers as they are; one
-            # instance also keeps generated C to one solver (two fatrop instances in one file clash)
-            return self.solver
-        if self._warm_solver is None:
+        """The solver for warm starts from a point and its multipliers (IPOPT_WARM)."""
+        return self.solver_for("warm")
+
+    def solver_for(self, kind: str):
+        """The nlpsol instance for ``kind``, built once, on first use (its build time is
+        added to ``solver_build_s``): "cold" with the default options; "warm" (IPOPT:
+        start at the given point and multipliers); "seeded" (IPOPT: a start that is an
+        optimum of a nearby problem, e.g. the relaxed one, without multipliers).  For
+        fatrop and sqpmethod all kinds are one instance (they take a start as it is, and
+        two fatrop instances cannot share one generated C file)."""
+        kind = kind if self.solver_name == "ipopt" else "cold"
+        if kind not in self._solvers:
+            tic = time.perf_counter()
             opts = copy.deepcopy(self.options)
-            opts["ipopt"].update(IPOPT_WARM)
-            self._warm_solver = ca.nlpsol("ocp_warm", self.solver_name, self.nlp, opts)
-        return self._warm_solver
+            if kind != "cold":
+                opts["ipopt"].update(IPOPT_WARM if kind == "warm" else IPOPT_SEEDED)
+            self._solvers[kind] = ca.nlpsol(f"ocp_{kind}" if kind != "cold" else "ocp", self.solver_name,
+                                            self.nlp, opts)
+            self.solver_build_s += time.perf_counter() - tic
+        return self._solvers[kind]
 
     def kkt_function(self) -> ca.Function:
         """(w, p, lam_w, lam_g) -> (primal violation, |grad L|_inf): the first-order
@@ -297,8 +314,15 @@ class MultipleShooting:
         return ca.Function("kkt", [w, p, lam_w, lam_g], [viol, ca.norm_inf(grad_L)],
                            ["w", "p", "lam_w", "lam_g"], ["primal_violation", "dual_residual"])
 
-    def solve(self, p, w0, lam_w0=None, lam_g0=None, warm=False) -> Solution:
-        solver = self.warm_solver() if warm else self.solver
+    @property
+    def total_build_s(self) -> float:
+        """The graph's build and every solver instance built so far [s]."""
+        return self.build_s + self.solver_build_s
+
+    def solve(self, p, w0, lam_w0=None, lam_g0=None, warm=False, seeded=False) -> Solution:
+        """One solve from ``w0`` (and multipliers when ``warm``); ``seeded`` when w0 is an
+        optimum of a nearby problem.  The solve time excludes building the solver."""
+        solver = self.solver_for("warm" if warm else "seeded" if seeded else "cold")
         args = dict(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         if lam_w0 is not None:
             args["lam_x0"] = lam_w0
