@@ -236,12 +236,15 @@ def cmd_bench(args) -> int:
     run = run_spec(spec, args.out, quick=args.quick, baseline=args.baseline, noise=args.noise,
                    min_change_s=args.min_change, log=_log)
     if args.json:
-        write_text_atomic(args.json, json.dumps(run, indent=1, default=str) + "\n")
+        from .benchmark.output import clean_run
+        write_text_atomic(args.json, json.dumps(clean_run(run), indent=1, default=str) + "\n")
     print(os.path.join(args.out, "report.md"))
     if run.get("interrupted"):
         return EXIT_INTERRUPTED
-    if run.get("baseline", {}).get("slower"):
-        _log(f"slower than {args.baseline} beyond the noise threshold: {run['baseline']['slower']} record(s)")
+    b = run.get("baseline", {})
+    if b.get("slower") or b.get("changed"):
+        _log(f"against {args.baseline}: {b['slower']} record(s) slower beyond the noise threshold, "
+             f"{b['changed']} with a changed t_f or status")
         return EXIT_SLOWER
     return EXIT_OK
 

@@ -311,7 +311,7 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     controls, control_t = best.controls, np.linspace(0.0, best.t_f, len(best.controls) + 1)
     ended = "plan"
     contact = first_contact(sc, np.asarray(states)[:, :2].T)  # a plan that leaves the river (ocp.banks = false)
-    if contact is not None and states is best.states:
+    if contact is not None and states is best.states and best.success:
         k, s = contact.segment, contact.fraction
         end = states[k] + s * (states[k + 1] - states[k])
         if contact.kind == "bank":
@@ -320,9 +320,10 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
         controls, control_t = controls[:k + 1], t
         status = "hit_bank" if contact.kind == "bank" else "collision"
         message = f"the plan reaches {'a bank' if contact.kind == 'bank' else 'an island'} at t = {t[-1]:.3f} s"
-    if not (knows == 1.0 or settings.discretization == "thesis"):
-        # the propagated OCP: the plan's controls open loop on the true plant, which ends the run at
-        # the finish line, a bank or an island
+    if not (knows == 1.0 or settings.discretization == "thesis") or not best.success:
+        # the propagated OCP, and any plan whose solve failed (its states need not satisfy the model,
+        # nor start at the start): the plan's controls open loop on the true plant, which ends the run
+        # at the finish line, a bank or an island
         roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
         t, states, controls, control_t, ended = roll.t, roll.states, roll.controls, roll.t, roll.ended
         if ended in ENDINGS:

@@ -186,6 +186,9 @@ def write_text_atomic(path, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a result is a file like any other
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -120,6 +120,14 @@ def test_baseline_marks_slower_faster_and_same(tiny_run, tmp_path):
     # within the absolute threshold a 10x change is noise
     tiny = [dict(r) for r in run["records"]]
     assert compare(tiny, old, 0.25, 1e6)["slower"] == 0
+    # a different answer is a regression too: t_f moved, or converged no more
+    moved = [dict(r) for r in run["records"]]
+    before = {"records": [dict(r) for r in run["records"]]}
+    before["records"][0]["t_f"] = moved[0]["t_f"] + 1.0
+    before["records"][-1]["status"] = "converged"  # the APF record does not converge now
+    summary = compare(moved, before, 0.25, 1e6)
+    assert moved[0]["baseline"]["verdict"] == "changed" and summary["changed"] == 1
+    assert moved[-1]["baseline"]["verdict"] == "slower" and summary["slower"] == 1
 
 
 def test_cli_exits_3_when_slower_than_the_baseline(tmp_path):
@@ -221,6 +229,10 @@ def test_performance_profile_and_slope_on_known_data(tmp_path):
     ('name = "x"\n[[case]]\nname = "a"\nscenario = "thesis/motorboat.toml"\nvariants = ["p"]\n[variant.p]\n'
      'peer = "acados"\n', "variant.p.peer"),
     ('name = "x"\n', "case"),
+    ('name = "x"\n[[case]]\nname = "a"\nscenario = "thesis/motorboat.toml"\nvariants = ["v"]\n[variant.v]\n'
+     'set = ["ocp.solvr=1"]\n', "variant.v.set"),
+    ('name = "x"\n[quick]\nvariants = ["nope"]\n[[case]]\nname = "a"\nscenario = "thesis/motorboat.toml"\n',
+     "quick.variants"),
     ('name = "x"\nreference = "q"\n[[case]]\nname = "a"\nscenario = "thesis/motorboat.toml"\n', "reference"),
 ])
 def test_bad_specs_are_bad_input_naming_the_key(tmp_path, capsys, text, key):

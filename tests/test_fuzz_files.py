@@ -32,7 +32,7 @@ import re
 import tempfile
 from collections import Counter
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st, Phase
 
 from apf_ocp import cli
 from apf_ocp import scenario_file as SF
@@ -606,7 +606,7 @@ def check_case(data: bytes, method: str, extra: list) -> int:
 def test_fuzzed_scenario_files_get_a_clean_answer():
     codes: Counter = Counter()
 
-    @settings(max_examples=500, deadline=None, derandomize=True, database=None,
+    @settings(max_examples=500, deadline=None, derandomize=True, database=None, phases=[Phase.generate],
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                      HealthCheck.filter_too_much, HealthCheck.large_base_example])
     @given(case=fuzz_case())

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from .baseline import compare, load_baseline
-from .measure import measure as measure_record, primary_time
+from .measure import measure as measure_record, primary_time, record_mode
 from .output import SCHEMA_VERSION, environment, report, write_results
 from .plots import draw_all
 from .spec import BenchSpec, load_spec
@@ -69,7 +69,7 @@ def run_spec(spec: BenchSpec, out_dir, quick: bool = False, baseline=None, noise
     start = time.perf_counter()
     try:
         for i, (case, method, variant, size) in enumerate(todo):
-            mode = variant.mode or spec.mode
+            mode = record_mode(variant, spec.mode)
             repeats = variant.repeats or spec.repeats
             label = f"{case.name} / {method} / {variant.name}" + (f" / {size:g}" if size is not None else "")
             done = time.perf_counter() - start

@@ -7,7 +7,9 @@ thresholds come from the spec (``noise``, ``min_change_s``) and can be set on th
 command line (``--noise``, ``--min-change``).  The thresholds are wide because
 shared machines are noisy: medians of 7 repeats here move by 10-20% from run to
 run.  Records are matched by case, method, variant and size; a record is as
-slow as its slowest median.  Any slower record makes ``apf-ocp bench`` exit 3.
+slow as its slowest median.  A record that converged before and does not now is
+slower; one whose t_f moved by more than ``T_F_RTOL`` is **changed** (a different
+answer).  Any slower or changed record makes ``apf-ocp bench`` exit 3.
 """
 from __future__ import annotations
 
@@ -16,6 +18,9 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 from .measure import MEDIANS
+
+#: a record's t_f that moved by more than this (relative) is "changed": a different answer, not noise
+T_F_RTOL = 1e-4
 
 
 def load_baseline(path) -> dict:
@@ -37,7 +42,7 @@ def _key(r: dict) -> tuple:
 def compare(records: list, old: dict, noise: float, min_change_s: float, source: str = "") -> dict:
     """Mark each record with ``baseline`` = {verdict, fields}; returns the summary."""
     by_key = {_key(r): r for r in old["records"]}
-    counts = {"slower": 0, "faster": 0, "same": 0, "missing": 0}
+    counts = {"slower": 0, "changed": 0, "faster": 0, "same": 0, "missing": 0}
     for r in records:
         o = by_key.get(_key(r))
         if o is None:
@@ -56,8 +61,15 @@ def compare(records: list, old: dict, noise: float, min_change_s: float, source:
             else:
                 verdict = "same"
             fields[k] = {"old": before, "new": new, "ratio": new / before if before else None, "verdict": verdict}
+        if o.get("status") == "converged" and r.get("status") != "converged":
+            fields["status"] = {"old": o.get("status"), "new": r.get("status"), "verdict": "slower"}
+        t_new, t_old = r.get("t_f"), o.get("t_f")
+        if isinstance(t_new, (int, float)) and isinstance(t_old, (int, float)) and \
+                abs(t_new - t_old) > T_F_RTOL * max(1.0, abs(t_old)):
+            fields["t_f"] = {"old": t_old, "new": t_new, "verdict": "changed"}
         verdicts = {f["verdict"] for f in fields.values()}
-        verdict = "slower" if "slower" in verdicts else "faster" if "faster" in verdicts else "same"
+        verdict = ("slower" if "slower" in verdicts else "changed" if "changed" in verdicts
+                   else "faster" if "faster" in verdicts else "same")
         r["baseline"] = {"verdict": verdict, "fields": fields}
         counts[verdict] += 1
     return {"file": source, "commit": old.get("environment", {}).get("git_commit", "unknown"), "noise": noise,

@@ -28,6 +28,7 @@ import sys
 import time
 from dataclasses import replace
 
+from ..errors import caused_by_interrupt
 from ..scenario_file import load_scenario
 
 #: the fields of every record, in the order of results.csv
@@ -35,7 +36,8 @@ FIELDS = ("case", "method", "variant", "nodes", "horizon", "mode", "status", "t_
           "build_s", "build_min_s", "build_max_s", "cold_median_s", "cold_min_s", "cold_max_s",
           "default_median_s", "default_min_s", "default_max_s", "warm_median_s", "warm_min_s", "warm_max_s",
           "fresh_total_median_s", "fresh_total_min_s", "fresh_total_max_s", "fresh_build_median_s",
-          "fresh_solve_median_s", "per_step_median_s", "per_step_max_s", "per_iteration_s", "peak_rss_mb",
+          "fresh_solve_median_s", "per_step_median_s", "per_step_max_s", "per_iteration_s", "cold_iterations",
+          "codegen_build_s", "peak_rss_mb",
           "repeats", "primary", "note", "error")
 #: timing fields a baseline compares (medians)
 MEDIANS = ("build_s", "cold_median_s", "default_median_s", "warm_median_s", "fresh_total_median_s",
@@ -71,6 +73,16 @@ def overrides(case, variant, method, size) -> list:
     return sets
 
 
+def record_mode(variant, spec_mode: str) -> str:
+    """How a variant's records run: "codegen" (the C harness), "fresh" or "in_process"."""
+    if variant.codegen:
+        return "codegen"
+    if variant.peer:
+        from .peers import PEERS
+        return "fresh" if PEERS[variant.peer][1] or variant.mode == "fresh" else "in_process"
+    return variant.mode or spec_mode
+
+
 def peak_rss_mb() -> float:
     """This process's peak resident set [MB] (Linux reports kB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -97,6 +109,8 @@ def measure(case, method, variant, size, repeats: int, warmups: int, mode: str) 
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a record that fails is kept, with its error; the run goes on
+        if caused_by_interrupt(exc):  # Ctrl-C inside a CasADi call can come as a SystemError
+            raise KeyboardInterrupt from exc
         rec["status"] = "error"
         rec["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
     if rec.get("peak_rss_mb") is None:
@@ -115,7 +129,7 @@ def _ocp(path, sets, repeats, warmups) -> dict:
     problem = None
     for _ in range(max(1, repeats)):  # a fresh scenario each time: nothing cached
         problem = build_ocp(load_scenario(path, sets))
-        solve_problem(problem, starts=1)  # builds the seeding NLPs; their build counts, the solve not
+        solve_problem(problem)  # builds the seeding NLPs (relaxed, coarse grid); their build counts, the solve not
         builds.append(problem.build_s + seed_build_s(problem))
     for _ in range(warmups):
         solve_problem(problem)
@@ -127,6 +141,7 @@ def _ocp(path, sets, repeats, warmups) -> dict:
     its = sum(s.iterations for s in cold_sols)
     out = {"status": _status(best.success), "t_f": best.t_f, "iterations": sum(s.iterations for s in sols),
            "primary": "default_median_s", "per_iteration_s": statistics.median(t_cold) / max(1, its),
+           "cold_iterations": its,
            "note": f"{problem.settings.solver}, {problem.settings.discretization}, N = {problem.nodes}"}
     for name, t in (("build", builds), ("cold", t_cold), ("default", t_default), ("warm", t_warm)):
         out.update(stats(t, name))
@@ -171,7 +186,7 @@ def _codegen(case, method, sets, repeats) -> dict:
         tic = time.perf_counter()
         runs.append((codegen.run_harness(m, repeat=repeats if method == "ocp" else 1), time.perf_counter() - tic))
     h = runs[-1][0]
-    out = {"status": h["status"], "t_f": h["t_f"], "iterations": None, "build_s": build,
+    out = {"status": h["status"], "t_f": h["t_f"], "iterations": None, "codegen_build_s": build, "mode": "codegen",
            "note": f"generated C ({m.settings['solver'] if method in ('hybrid', 'ocp') else 'law'}), "
                    f"{'reused' if m.reused else 'built'} export, {sum(m.files.values()) / 1e3:.0f} kB of C"}
     if method == "ocp":
@@ -179,7 +194,7 @@ def _codegen(case, method, sets, repeats) -> dict:
         out.update(stats(solves, "cold"), primary="cold_median_s", t_f=h["plan"]["t_f"],
                    status="converged" if h["plan"]["ok"] else "not_converged")
     else:
-        out.update(stats([w for _, w in runs], "cold"), primary="per_step_median_s",
+        out.update(stats([w for _, w in runs], "cold"), primary="cold_median_s",
                    per_step_median_s=statistics.median(r["step_median_us"] for r, _ in runs) * 1e-6,
                    per_step_max_s=max(r["step_max_us"] for r, _ in runs) * 1e-6)
         if method == "hybrid":
@@ -220,7 +235,7 @@ def _peer(case, variant, sets, repeats, warmups) -> dict:
         payload = {"scenario": case.scenario, "set": sets, "peer": variant.peer}
         runs = [_run_child(payload) for _ in range(repeats)]
         r = runs[-1]
-        out = {"status": r["status"], "t_f": r["t_f"], "iterations": r["iterations"], "mode": "fresh",
+        out = {"status": r["status"], "t_f": r["t_f"], "iterations": r["iterations"] or None, "mode": "fresh",
                "primary": "fresh_total_median_s", "peak_rss_mb": max(x["peak_rss_mb"] for x in runs),
                "fresh_build_median_s": statistics.median(x["build_s"] for x in runs),
                "fresh_solve_median_s": statistics.median(x["solve_s"] for x in runs), "note": r.get("note", "")}
@@ -229,9 +244,10 @@ def _peer(case, variant, sets, repeats, warmups) -> dict:
     sc = load_scenario(case.scenario, sets)
     runs = [fn(sc) for _ in range(repeats)]
     r = runs[-1]
-    out = {"status": _status(r["success"]), "t_f": r["t_f"], "iterations": r["iterations"],
+    out = {"mode": "in_process", "status": _status(r["success"]), "t_f": r["t_f"], "iterations": r["iterations"] or None,
            "primary": "default_median_s", "note": r.get("note", "")}
-    out.update(stats([x["build_s"] for x in runs], "build"))
+    if any(x["build_s"] for x in runs):  # SLSQP has nothing to build
+        out.update(stats([x["build_s"] for x in runs], "build"))
     out.update(stats([x["solve_s"] for x in runs], "default"))
     return out
 

@@ -50,6 +50,22 @@ def _library_version(stem: str) -> str:
     return names[-1] if names else "unknown"
 
 
+def _version(package: str) -> str:
+    from importlib import metadata
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _cc_version() -> str:
+    try:
+        out = subprocess.run(["cc", "--version"], capture_output=True, text=True, timeout=10).stdout
+        return out.splitlines()[0] if out else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "not found"
+
+
 def _git() -> tuple[str, bool]:
     here = Path(__file__).resolve().parents[2]
     try:
@@ -65,6 +81,8 @@ def _git() -> tuple[str, bool]:
 def environment() -> dict:
     commit, dirty = _git()
     return {"cpu": _cpu_model(), "cores": os.cpu_count(), "python": sys.version.split()[0],
+            "numpy": _version("numpy"), "scipy": _version("scipy"), "rockit": _version("rockit-meco"),
+            "cc": _cc_version(),
             "casadi": ca.__version__, "ipopt": _library_version("libipopt"), "fatrop": _library_version("libfatrop"),
             "platform": platform.platform(), "git_commit": commit, "git_dirty": dirty, "apf_ocp": __version__,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
@@ -76,10 +94,16 @@ def _clean(value):
     return value
 
 
+def clean_run(run: dict) -> dict:
+    """The run with non-finite numbers as null (valid JSON)."""
+    return {**run, "records": [{k: _clean(v) for k, v in r.items()} for r in run["records"]]}
+
+
 def write_results(out_dir: Path, run: dict) -> None:
     """results.json and results.csv, atomically (called after every record)."""
-    records = [{k: _clean(v) for k, v in r.items()} for r in run["records"]]
-    write_text_atomic(out_dir / "results.json", json.dumps({**run, "records": records}, indent=1) + "\n")
+    run = clean_run(run)
+    records = run["records"]
+    write_text_atomic(out_dir / "results.json", json.dumps(run, indent=1) + "\n")
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(FIELDS) + ["baseline"], extrasaction="ignore")
     w.writeheader()
@@ -108,13 +132,14 @@ def _label(r: dict) -> str:
 
 def report(run: dict, figures: list) -> str:
     """report.md: the environment, then per case x method a table of every variant with
-    its ratio against the reference variant (or the fastest when there is none)."""
+    its ratio against the reference variant (no ratio column values without one)."""
     env, spec = run["environment"], run["spec"]
     lines = [f"# Benchmark: {spec['name']}", "",
              f"{env['cpu']}, {env['cores']} cores; Python {env['python']}, CasADi {env['casadi']}, IPOPT "
              f"{env['ipopt']}, fatrop {env['fatrop']}; apf-ocp {env['apf_ocp']} at {env['git_commit'][:12]}"
              f"{' (uncommitted changes)' if env.get('git_dirty') else ''}; {env['started']}.", "",
-             f"Medians over {spec['repeats']} repeats (min-max in results.json), {spec['warmups']} untimed warm-up(s), "
+             f"Medians over {spec['repeats']} repeat{'s' if spec['repeats'] != 1 else ''} (a variant may set its own; "
+             f"min-max in results.json), {spec['warmups']} untimed warm-up(s), "
              f"builds apart{'; --quick' if spec.get('quick') else ''}."
              + (" **Interrupted**: the records measured before Ctrl-C." if run.get("interrupted") else ""), ""]
     groups = {}
@@ -146,14 +171,15 @@ def report(run: dict, figures: list) -> str:
     if run.get("baseline"):
         b = run["baseline"]
         lines += ["## Against the baseline", "",
-                  f"{b['file']} ({b['commit'][:12]}): {b['slower']} slower, {b['faster']} faster, {b['same']} the "
+                  f"{b['file']} ({b['commit'][:12]}): {b['slower']} slower, {b['changed']} changed, {b['faster']} "
+                  f"faster, {b['same']} the "
                   f"same, {b['missing']} not in the baseline; threshold: {b['noise']:.0%} and {b['min_change_s'] * 1e3:.1f} ms.",
                   ""]
         for r in run["records"]:
             v = r.get("baseline")
-            if isinstance(v, dict) and v.get("verdict") in ("slower", "faster"):
+            if isinstance(v, dict) and v.get("verdict") in ("slower", "changed", "faster"):
                 lines.append(f"- {r['case']} / {r['method']} / {_label(r)}: **{v['verdict']}** "
-                             + ", ".join(f"{k} {d['old']:.4g} -> {d['new']:.4g} s" for k, d in v["fields"].items()
+                             + ", ".join(f"{k} {d['old']} -> {d['new']}" for k, d in v["fields"].items()
                                          if d["verdict"] == v["verdict"]))
         lines.append("")
     if figures:

@@ -92,6 +92,8 @@ def solve_thesis_port(N=30, A=(80.0, 0.0), B=(120.0, 200.0), h=200.0, u_max=10.0
 
 def thesis_port(scenario) -> dict:
     stream, bars, wind, boat = _sailboat_on_a_stream(scenario)
+    if boat.sail_half_range_deg != 90.0:
+        raise ValueError("the thesis port has Listing B.4's sail bounds, beta +- 90 deg")
     out = solve_thesis_port(N=scenario.ocp.nodes, A=scenario.start, B=scenario.goal, h=stream.width,
                             u_max=stream.u_max, w_max=wind.speed, beta_deg=math.degrees(wind.direction),
                             drag_max=boat.drag_max)

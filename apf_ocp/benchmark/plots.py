@@ -78,7 +78,7 @@ def performance_profile(records, path) -> str | None:
     taus = np.logspace(0, math.log10(max(2.0, max(finite) * 1.2)), 200)
     for v, x in ratios.items():
         x = np.asarray(x)
-        ax.step(taus, [(x <= tau).mean() for tau in taus], where="post", label=v)
+        ax.plot(taus, [(x <= tau).mean() for tau in taus], drawstyle="steps-post", label=v)
     ax.set_xscale("log")
     ax.set_xlabel("tau: time within a factor tau of the fastest")
     ax.set_ylabel("fraction of problems (converged)")
@@ -114,7 +114,7 @@ def scaling(records) -> list:
         out.append({"case": case, "method": method, "variant": variant, "nodes": n,
                     "cold_s": [r.get("cold_median_s") for r in rows],
                     "per_iteration_s": [r.get("per_iteration_s") for r in rows],
-                    "iterations": [r.get("iterations") for r in rows],
+                    "iterations": [r.get("cold_iterations") for r in rows],
                     "slope": fit_slope(n, [r.get("cold_median_s") for r in rows]),
                     "slope_per_iteration": fit_slope(n, [r.get("per_iteration_s") for r in rows])})
     return out
@@ -126,8 +126,8 @@ def time_against_nodes(fits, path) -> str | None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for f in fits:
-        line, = ax.loglog(f["nodes"], f["cold_s"], "o-",
-                          label=f"{f['case']} {f['variant']}: solve, slope {f['slope']:.2f}")
+        slope = "" if f["slope"] is None else f", slope {f['slope']:.2f}"
+        line, = ax.loglog(f["nodes"], f["cold_s"], "o-", label=f"{f['case']} {f['variant']}: solve{slope}")
         if f["slope_per_iteration"] is not None:
             ax.loglog(f["nodes"], f["per_iteration_s"], "s--", color=line.get_color(), alpha=0.7,
                       label=f"per iteration, slope {f['slope_per_iteration']:.2f}")

@@ -35,7 +35,7 @@ from pathlib import Path
 from ..checks import boolean, choice, integer, number
 from ..errors import ScenarioError
 from ..resources import problem_path
-from ..scenario_file import read_toml
+from ..scenario_file import load_scenario, read_toml
 
 MODES = ("in_process", "fresh")
 METHODS = ("ocp", "apf", "continuous", "hybrid")
@@ -111,7 +111,7 @@ class BenchSpec:
         keep = q.get("variants")
         if keep:
             cases = tuple(dataclasses.replace(c, variants=tuple(v for v in c.variants if v in keep)) for c in cases)
-        variants = {name: (dataclasses.replace(v, nodes=tuple(n for n in v.nodes if n in q["nodes"]))
+        variants = {name: (dataclasses.replace(v, nodes=tuple(n for n in v.nodes if n in q["nodes"]) or v.nodes[:1])
                            if q.get("nodes") and v.nodes else v) for name, v in self.variants.items()}
         variants = {k: (dataclasses.replace(v, repeats=min(v.repeats, q.get("repeats", v.repeats))) if v.repeats
                         else v) for k, v in variants.items()}
@@ -240,9 +240,27 @@ def load_spec(path) -> BenchSpec:
     quick = _table(data.get("quick", {}), "quick", source, QUICK_KEYS)
     if "repeats" in quick:
         _located(lambda: integer(quick["repeats"], "quick.repeats", lo=1, hi=1000), source)
-    for k in ("cases", "variants"):
+    if "warmups" in quick:
+        _located(lambda: integer(quick["warmups"], "quick.warmups", lo=0, hi=100), source)
+    if "nodes" in quick:
+        if not isinstance(quick["nodes"], list) or not quick["nodes"]:
+            raise ScenarioError("expected a non-empty list of numbers", "quick.nodes", source)
+        for v in quick["nodes"]:
+            _located(lambda v=v: integer(v, "quick.nodes", lo=2, hi=5000), source)
+    for k, known in (("cases", names), ("variants", set(variants))):
         if k in quick:
-            _strings(quick[k], f"quick.{k}", source)
+            for name in _strings(quick[k], f"quick.{k}", source):
+                if name not in known:
+                    raise ScenarioError(f"unknown {k[:-1]} {name!r}; defined: {', '.join(sorted(known))}",
+                                        f"quick.{k}", source)
+    for i, case in enumerate(out_cases):  # every override is checked now, not when its record runs
+        for vname in case.variants:
+            v = variants[vname]
+            try:
+                load_scenario(case.scenario, list(case.set) + list(v.set))
+            except ScenarioError as err:
+                raise ScenarioError(f"{err} (case {case.name!r} with variant {vname!r})",
+                                    f"variant.{vname}.set" if v.set else f"case[{i}].set", source) from None
     return BenchSpec(name=str(data.get("name", path.stem)), source=source, cases=tuple(out_cases),
                      variants=variants, description=str(data.get("description", "")), reference=reference,
                      quick=dict(quick), **kw)
