@@ -18,6 +18,7 @@ come first.  What each mode times:
 """
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -54,11 +55,19 @@ def stats(times, name: str) -> dict:
 
 
 def _timed(fn, repeats):
+    """Call ``fn`` ``repeats`` times; (last value, seconds of each call).  As timeit does,
+    garbage is collected first and the collector is off while a call is timed: freeing
+    an earlier NLP's CasADi graphs inside a timed solve would be timed with it."""
     times, value = [], None
     for _ in range(repeats):
-        tic = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - tic)
+        gc.collect()
+        gc.disable()
+        try:
+            tic = time.perf_counter()
+            value = fn()
+            times.append(time.perf_counter() - tic)
+        finally:
+            gc.enable()
     return value, times
 
 

@@ -131,6 +131,11 @@ def time_against_nodes(fits, path) -> str | None:
         if f["slope_per_iteration"] is not None:
             ax.loglog(f["nodes"], f["per_iteration_s"], "s--", color=line.get_color(), alpha=0.7,
                       label=f"per iteration, slope {f['slope_per_iteration']:.2f}")
+    from matplotlib.ticker import NullFormatter
+    nodes = sorted({n for f in fits for n in f["nodes"]})
+    ax.set_xticks(nodes)
+    ax.set_xticklabels([str(n) for n in nodes])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("nodes N")
     ax.set_ylabel("time [s] (median)")
     ax.set_title("OCP solve (one start) against nodes", fontsize=9)
