@@ -35,16 +35,20 @@ def times_per_variant(records, path) -> str | None:
         return None
     plt = _pyplot()
     n = len(groups)
-    fig, axes = plt.subplots(1, n, figsize=(max(5, 4.2 * n), 4), squeeze=False)
-    for ax, ((case, method), rows) in zip(axes[0], groups.items()):
+    cols = min(3, n)
+    nrows = math.ceil(n / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 4.2 * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    for ax, ((case, method), rows) in zip(axes.ravel(), groups.items()):
         t = np.array([_span(r) for r in rows])
         x = np.arange(len(rows))
         ax.bar(x, t[:, 0], color="tab:blue", alpha=0.7)
         ax.errorbar(x, t[:, 0], yerr=[t[:, 0] - t[:, 1], t[:, 2] - t[:, 0]], fmt="none", ecolor="k", capsize=3)
         ax.set_yscale("log")
         ax.set_xticks(x)
-        ax.set_xticklabels([f"{r['variant']}\n{(r.get('primary') or '').replace('_median_s', '')}" for r in rows],
-                           rotation=45, ha="right", fontsize=7)
+        ax.set_xticklabels([f"{r['variant']} ({(r.get('primary') or '').replace('_median_s', '')})" for r in rows],
+                           rotation=60, ha="right", fontsize=7)
         ax.set_title(f"{case}: {method}", fontsize=9)
         ax.set_ylabel("median time [s] (whiskers: min-max)")
     fig.tight_layout()
@@ -56,6 +60,15 @@ def times_per_variant(records, path) -> str | None:
 def performance_profile(records, path) -> str | None:
     """Dolan-More: for each variant, the fraction of problems (case x method x size) it
     solves within a factor tau of the best variant's time; failures never count."""
+    # like with like: the records whose headline is the most common measure (e.g. the default solve)
+    kinds = {}
+    for r in records:
+        if r.get("status") == "converged" and primary_time(r):
+            kinds[r.get("primary")] = kinds.get(r.get("primary"), 0) + 1
+    if not kinds:
+        return None
+    kind = max(kinds, key=kinds.get)
+    records = [r for r in records if r.get("primary") == kind]
     problems = {}
     for r in records:
         problems.setdefault((r["case"], r["method"], r.get("nodes"), r.get("horizon")), {})[r["variant"]] = r
@@ -83,7 +96,8 @@ def performance_profile(records, path) -> str | None:
     ax.set_xlabel("tau: time within a factor tau of the fastest")
     ax.set_ylabel("fraction of problems (converged)")
     ax.set_ylim(0, 1.05)
-    ax.set_title(f"performance profile over {len(next(iter(ratios.values())))} problems", fontsize=9)
+    ax.set_title(f"performance profile: {kind.replace('_median_s', '')} time, "
+                 f"{len(next(iter(ratios.values())))} problems (case x method x size)", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
