@@ -46,6 +46,8 @@ class _Table:
             key = unknown[0]
             hint = difflib.get_close_matches(key, allowed, n=1)
             extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(allowed)}"
+            if not key.isprintable() or not key.strip() or key != key.strip():  # a key with newlines or escapes:
+                raise ScenarioError(f"unknown key {key!r}{extra}", self.prefix or None)  # quoted, not printed raw
             raise ScenarioError(f"unknown key{extra}", self.key(key))
 
     def key(self, name: str) -> str:

@@ -381,3 +381,15 @@ def test_expression_keys_without_a_profile_say_which_profile_to_set(sailboat_dat
         apf_ocp.scenario_from_dict(data)
     data["stream"] = {"width": 200.0, "u": "0.5", "v": "0", "profile": "expression"}
     assert apf_ocp.scenario_from_dict(data).current.velocity(1.0, 2.0)[0] == 0.5
+
+
+def test_an_unknown_key_with_control_characters_is_quoted(tmp_path):
+    """A key with a newline or an escape code is quoted in the message, never printed raw
+    (it could rewrite the user's terminal)."""
+    path = tmp_path / "k.toml"
+    text = open(M).read() + '\n"bad\\nkey\\u001b[31m" = 1\n'
+    path.write_text(text)
+    with pytest.raises(apf_ocp.ScenarioError) as err:
+        apf_ocp.load_scenario(path)
+    message = str(err.value)
+    assert "'bad\\nkey\\x1b[31m'" in message and "\x1b" not in message and "\n" not in message
