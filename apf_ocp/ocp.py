@@ -81,9 +81,10 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
     scale = settings.knowledge_scale
     planner = compile_model(scenario, knowledge_scale=scale)
     vehicle = scenario.vehicle
-    vehicle.check_plannable(scenario.source)
+    vehicle.check_plannable(scenario.source, scenario.wind)
     line = np.linspace(scenario.start, scenario.goal, 21).T  # a current that is not finite there is bad input
     check_current(model, line, "on the straight line from the start to the goal")
+    check_current_speed(model, line)
     nx = len(vehicle.states)
     relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
     if relaxed and relaxation is None:
@@ -124,6 +125,21 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
 #: this many of the best coarse optima are refined on the full grid
 COARSE_NODES = 8
 REFINE = 2
+
+
+def check_current_speed(model: Model, points) -> None:
+    """A current faster than ``mission.max_speed`` on the straight line from the start to
+    the goal is bad input: no boat here goes that fast, and the NLP's scaling breaks
+    (fatrop was seen never to return on v = 1e6 x)."""
+    sc = model.scenario
+    uv = np.asarray(model.current(np.asarray(points, float)))
+    speed = np.hypot(uv[0], uv[1])
+    k = int(np.argmax(speed))
+    if speed[k] > sc.mission.max_speed:
+        p = np.asarray(points, float)[:, k]
+        raise ScenarioError(f"the current is {speed[k]:.3g} m/s at ({p[0]:.6g}, {p[1]:.6g}) m on the straight line from "
+                            f"the start to the goal, faster than mission.max_speed ({sc.mission.max_speed:g} m/s)",
+                            "stream", sc.source)
 
 
 def coarse_problem(problem: OCPProblem) -> OCPProblem:

@@ -21,6 +21,8 @@ from .fields import Wind
 from .relaxation import Relaxation, push_circle
 
 INF = math.inf
+#: the weakest wind [m/s] a sailboat's OCP is planned in (a millimetre a second moves no boat)
+MIN_SAIL_WIND = 1e-3
 
 
 class Vehicle:
@@ -94,9 +96,14 @@ class Vehicle:
                 ratio = ca.fmax(ratio, ca.fabs(c - mid) / half)
         return ca.vertcat(*parts), ratio
 
-    def check_plannable(self, source=None) -> None:
+    def check_plannable(self, source=None, wind: Wind | None = None) -> None:
         """Raise :class:`ScenarioError` when the minimum-time OCP is not defined for
-        this vehicle as configured."""
+        this vehicle as configured (a sailboat needs a wind it can sail with: below
+        ``MIN_SAIL_WIND`` the NLP is degenerate, and fatrop was seen never to return)."""
+        if self.sails and (wind is None or wind.speed < MIN_SAIL_WIND):
+            speed = 0.0 if wind is None else wind.speed
+            raise ScenarioError(f"a sailboat's minimum-time OCP needs wind: wind.speed = {speed:g} m/s is below "
+                                f"{MIN_SAIL_WIND:g} m/s, too little to sail with", "wind.speed", source)
 
     def time_guess(self, distance: float, wind: Wind | None) -> float:
         """A rough transit time [s] over ``distance`` [m], to start the OCP from."""
@@ -177,7 +184,7 @@ class Motorboat(Vehicle):
         norm = ca.sqrt(a[0] ** 2 + a[1] ** 2)
         return ca.if_else(norm <= self.accel_max, a, a * (self.accel_max / norm)), norm / self.accel_max
 
-    def check_plannable(self, source=None):
+    def check_plannable(self, source=None, wind=None):
         if not math.isfinite(self.accel_max):
             raise ScenarioError("the minimum-time OCP needs bounded thrust: set vehicle.accel_max",
                                 "vehicle.accel_max", source)

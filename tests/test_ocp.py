@@ -398,3 +398,16 @@ def test_result_json_for_ocp(tmp_path):
     assert data["compute"]["build_s"] > 0 and data["compute"]["solve_s"] > 0
     assert data["settings"]["ocp"]["nodes"] == nodes
     assert "plan" in data and "open_loop_check" in data
+
+
+@pytest.mark.parametrize("sets, key, words", [
+    (["wind.speed=1e-20"], "wind.speed", "too little to sail with"),
+    (["stream.sandbars=[]", "stream.u_max=1e9"], "stream", "faster than mission.max_speed"),
+])
+def test_a_problem_no_boat_could_sail_is_bad_input(sets, key, words):
+    """Found by the fuzzed files: fatrop never returned on these (a vanishing wind, a current
+    of 1e8 m/s); they are bad input, named, before any NLP is built."""
+    sc = apf_ocp.load_scenario(SAIL, sets + ["ocp.solver='fatrop'"])
+    with pytest.raises(apf_ocp.ScenarioError, match=words) as err:
+        apf_ocp.solve(sc, "ocp")
+    assert err.value.key == key
