@@ -30,6 +30,7 @@ def main(argv=None, import_s: float = 0.0) -> int:
                    status="converged" if r["success"] else "not_converged", note=r.get("note", ""))
     elif payload["method"] == "ocp":
         from apf_ocp.ocp import build_ocp, solve_problem
+        tic = time.perf_counter()  # the build, as a closed loop's compute.build_s: the file's reading apart
         problem = build_ocp(scenario)
         out["build_s"] = time.perf_counter() - tic
         tic2 = time.perf_counter()
