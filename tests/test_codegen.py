@@ -207,7 +207,7 @@ def test_export_has_the_documented_files_and_api(tmp_path):
 def test_export_builds_with_make_and_cmake(tmp_path):
     if shutil.which("make") is None:
         pytest.skip("no make")
-    m = codegen.generate(apf_ocp.load_scenario(MOTORBOAT), "apf", tmp_path)
+    codegen.generate(apf_ocp.load_scenario(MOTORBOAT), "apf", tmp_path)
     run = subprocess.run(["make", "-s"], cwd=tmp_path, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     out = json.loads(subprocess.run([str(tmp_path / "bin" / "closed_loop")], capture_output=True,

@@ -21,13 +21,11 @@ from __future__ import annotations
 import gc
 import json
 import math
-import os
 import resource
 import statistics
 import subprocess
 import sys
 import time
-from dataclasses import replace
 
 from ..errors import caused_by_interrupt
 from ..scenario_file import load_scenario
@@ -176,9 +174,6 @@ def _closed_loop(path, sets, method, repeats, warmups) -> dict:
 def _codegen(case, method, sets, repeats) -> dict:
     """The generated C harness (apf_ocp.codegen): build (generate + compile, reused on an
     equal hash), then the harness ``repeats`` times."""
-    import tempfile
-    from pathlib import Path
-
     from .. import codegen
     from ..codegen.backend import cache_dir, export_hash
 

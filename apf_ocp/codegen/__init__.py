@@ -21,6 +21,7 @@ import casadi as ca
 
 from ..version import __version__
 from ..errors import ScenarioError
+from ..settings import QPSOLS
 from .build import build, casadi_dir, linked_libraries
 from .exports import METHODS, SOLVERS, export
 from .manifest import CodegenSettings, Manifest, export_hash
@@ -43,8 +44,8 @@ def _settings(settings, method: str) -> CodegenSettings:
     if settings.solver not in SOLVERS:
         raise ScenarioError(f"unknown solver {settings.solver!r}; available: {', '.join(SOLVERS)}", "--solver",
                             "<codegen>")
-    if settings.qpsol not in ("qrqp", "daqp", "osqp"):
-        raise ScenarioError(f"unknown QP solver {settings.qpsol!r}; available: qrqp, daqp, osqp", "--qpsol",
+    if settings.qpsol not in QPSOLS:
+        raise ScenarioError(f"unknown QP solver {settings.qpsol!r}; available: {', '.join(QPSOLS)}", "--qpsol",
                             "<codegen>")
     return replace(settings, name=name)
 
