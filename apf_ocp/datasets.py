@@ -81,12 +81,56 @@ def tidal_river_dataset():
                    "source": "apf_ocp.datasets.tidal_river_velocity", "Conventions": "CF-1.8"})
 
 
+def tidal_forecast_dataset(error=0.2, lag_s=1800.0):
+    """A forecast of the tidal river that is ``error`` (20%) too strong and ``lag_s`` (30 min) late."""
+    def forecast(x, y, t):
+        u, v = tidal_river_velocity(x, y, np.asarray(t, float) - lag_s)
+        return (1.0 + error) * u, v
+    return sample(forecast, np.arange(0.0, 400.0 + 1e-9, 20.0), np.arange(0.0, 200.0 + 1e-9, 5.0),
+                  np.linspace(0.0, M2_PERIOD_S, 51),
+                  {"title": f"forecast of the tidal river: {100 * error:.0f}% too strong, {lag_s / 60:.0f} min late",
+                   "source": "apf_ocp.datasets.tidal_forecast_dataset", "Conventions": "CF-1.8"})
+
+
+#: the Table 3.1 stream's parameters: (width, u_max) and the sandbars (xc, yc, sigma_x, sigma_y, u_max)
+TABLE_3_1 = (200.0, 10.0, ((80.0, 40.0, 20.0, 10.0, 2.0), (100.0, 90.0, 30.0, 15.0, 2.5),
+                           (100.0, 140.0, 30.0, 10.0, 1.0)))
+
+
+def table_3_1_velocity(x, y, t=0.0):
+    """The Table 3.1 current (Eq. 3.1-3.4): the parabolic stream plus three sandbars, along +x."""
+    (h, u_max, bars), x, y = TABLE_3_1, np.asarray(x, float), np.asarray(y, float)
+    u = 4.0 * u_max * y * (h - y) / h ** 2
+    for xc, yc, sx, sy, um in bars:
+        u = u + um * np.exp(-((x - xc) ** 2 / (2 * sx ** 2) + (y - yc) ** 2 / (2 * sy ** 2)))
+    return u, 0.0 * u
+
+
+def table_3_1_dataset(spacing=2.0):
+    """The Table 3.1 current sampled every ``spacing`` m over x in [-100, 400], y in [0, 200]: (y, x), steady."""
+    import xarray as xr
+
+    xs, ys = np.arange(-100.0, 400.0 + 1e-9, spacing), np.arange(0.0, 200.0 + 1e-9, spacing)
+    Y, X = np.meshgrid(ys, xs, indexing="ij")
+    u, v = table_3_1_velocity(X, Y)
+    return xr.Dataset({"u": (("y", "x"), u.astype(np.float64), {"units": "m s-1"}),
+                       "v": (("y", "x"), v.astype(np.float64), {"units": "m s-1"})},
+                      coords={"y": ("y", ys, {"units": "m"}), "x": ("x", xs, {"units": "m"})},
+                      attrs={"title": f"Stickney 2014 Table 3.1 current on a {spacing:g} m grid",
+                             "source": "apf_ocp.datasets.table_3_1_velocity", "Conventions": "CF-1.8"})
+
+
+#: the sample files and their makers
+SAMPLES = {"double_gyre.nc": double_gyre_dataset, "tidal_river.nc": tidal_river_dataset,
+           "tidal_river_forecast.nc": tidal_forecast_dataset, "table_3_1.nc": table_3_1_dataset}
+
+
 def write_samples(out_dir) -> list:
-    """Write ``double_gyre.nc`` and ``tidal_river.nc`` into ``out_dir``; returns their paths."""
+    """Write the :data:`SAMPLES` into ``out_dir``; returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in (("double_gyre.nc", double_gyre_dataset), ("tidal_river.nc", tidal_river_dataset)):
+    for name, make in SAMPLES.items():
         path = out / name
         make().to_netcdf(path, engine="scipy")  # NetCDF-3: no compiled NetCDF library needed
         paths.append(path)

@@ -11,32 +11,36 @@ from .errors import ScenarioError
 from .fields import ParabolicStream, SumField
 
 
-def rk4(f, x, u, dt, substeps):
-    """``substeps`` classic RK4 steps of length dt/substeps with the control held."""
+def rk4(f, x, u, dt, substeps, t=0.0):
+    """``substeps`` classic RK4 steps of length dt/substeps with the control held,
+    from time t [s]; ``f(x, u, t)`` is the state derivative (Eq. 3.13's fields may
+    change in time: each stage sees its own time)."""
     h = dt / substeps
-    for _ in range(substeps):
-        k1 = f(x, u)
-        k2 = f(x + h / 2 * k1, u)
-        k3 = f(x + h / 2 * k2, u)
-        k4 = f(x + h * k3, u)
+    for i in range(substeps):
+        ti = t + i * h
+        k1 = f(x, u, ti)
+        k2 = f(x + h / 2 * k1, u, ti + h / 2)
+        k3 = f(x + h / 2 * k2, u, ti + h / 2)
+        k4 = f(x + h * k3, u, ti + h)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
 
 
-def rk4_path(f, x, u, dt, substeps) -> list:
+def rk4_path(f, x, u, dt, substeps, t=0.0) -> list:
     """The states after each of ``substeps`` RK4 steps (the first entry is x)."""
     h = dt / substeps
     out = [x]
-    for _ in range(substeps):
-        out.append(rk4(f, out[-1], u, h, 1))
+    for i in range(substeps):
+        out.append(rk4(f, out[-1], u, h, 1, t + i * h))
     return out
 
 
 def step_function(dynamics: ca.Function, substeps: int, name: str = "step") -> ca.Function:
-    """(x, u, dt) -> x_next by RK4 with ``substeps`` substeps on ``dynamics``."""
+    """(x, u, dt, t) -> x_next by RK4 with ``substeps`` substeps on ``dynamics(x, u, t)``."""
     nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
-    x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
-    return ca.Function(name, [x, u, dt], [rk4(dynamics, x, u, dt, substeps)], ["x", "u", "dt"], ["x_next"])
+    x, u, dt, t = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt"), ca.SX.sym("t")
+    return ca.Function(name, [x, u, dt, t], [rk4(dynamics, x, u, dt, substeps, t)], ["x", "u", "dt", "t"],
+                       ["x_next"])
 
 
 def parabolic_part(current) -> ParabolicStream | None:
@@ -77,7 +81,7 @@ def thesis_step(scenario, accel: ca.Function, nu: int, scale: float) -> ca.Funct
     if stream is None or not scenario.vehicle.has_velocity_state:
         raise ScenarioError("the thesis discretization needs a parabolic stream and a motorboat or sailboat",
                             "ocp.discretization", scenario.source)
-    x, u, dT = ca.SX.sym("x", 4), ca.SX.sym("u", nu), ca.SX.sym("dT")
+    x, u, dT, t = ca.SX.sym("x", 4), ca.SX.sym("u", nu), ca.SX.sym("dT"), ca.SX.sym("t")
     a = accel(x, u)
     x_next = parabolic_stream_step(x, a[0], a[1], dT, stream.width, scale * stream.u_max)
-    return ca.Function("thesis_step", [x, u, dT], [x_next], ["x", "u", "dt"], ["x_next"])
+    return ca.Function("thesis_step", [x, u, dT, t], [x_next], ["x", "u", "dt", "t"], ["x_next"])

@@ -1,12 +1,15 @@
 """Current fields and wind, written once as CasADi expressions.
 
-Every field is a small frozen dataclass with ``velocity(x, y) -> (u, v)`` that
-takes CasADi symbols (SX or MX) or floats and returns expressions.  The compiled
-model (:mod:`apf_ocp.model`) turns them into :class:`casadi.Function` objects;
-nothing else evaluates a field.  Units: positions in m, velocities in m/s.
+Every field is a small frozen dataclass with ``velocity(x, y, t) -> (u, v)`` that
+takes CasADi symbols (SX or MX) or floats and returns expressions; ``t`` is the
+absolute time [s] from the start of the mission (the analytic profiles of the
+thesis ignore it).  The compiled model (:mod:`apf_ocp.model`) turns them into
+:class:`casadi.Function` objects; nothing else evaluates a field.  Units:
+positions in m, velocities in m/s, time in s.
 """
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -19,9 +22,9 @@ from .expressions import parse_expression
 
 
 class Field:
-    """Base class: a steady 2-D velocity field ``(x, y) -> (u, v)``."""
+    """Base class: a 2-D velocity field ``(x, y, t) -> (u, v)``."""
 
-    def velocity(self, x, y):  # pragma: no cover - interface
+    def velocity(self, x, y, t):  # pragma: no cover - interface
         raise NotImplementedError
 
     def __add__(self, other: "Field") -> "SumField":
@@ -42,7 +45,7 @@ class ParabolicStream(Field):
         number(self.width, "stream.width", positive=True)
         number(self.u_max, "stream.u_max", nonnegative=True)
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         return 4.0 * self.u_max * y * (self.width - y) / self.width ** 2, 0.0 * y
 
 
@@ -64,7 +67,7 @@ class Sandbar(Field):
         number(self.sigma_x, "stream.sandbars.sigma_x", positive=True)
         number(self.sigma_y, "stream.sandbars.sigma_y", positive=True)
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         arg = (x - self.xc) ** 2 / (2 * self.sigma_x ** 2) + (y - self.yc) ** 2 / (2 * self.sigma_y ** 2)
         return self.u_max * ca.exp(-arg), 0.0 * y
 
@@ -79,7 +82,7 @@ class Uniform(Field):
         number(self.u, "stream.u")
         number(self.v, "stream.v")
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         return self.u + 0.0 * y, self.v + 0.0 * x
 
 
@@ -93,13 +96,14 @@ class LinearShear(Field):
         number(self.u0, "stream.u0")
         number(self.rate, "stream.rate")
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         return self.u0 + self.rate * y, 0.0 * x
 
 
 @dataclass(frozen=True, eq=False)
 class UserField(Field):
-    """A user's Python callable ``(x, y) -> (u, v)`` of CasADi symbols.
+    """A user's Python callable ``(x, y) -> (u, v)`` or ``(x, y, t) -> (u, v)`` of
+    CasADi symbols (t [s] is the time from the start of the mission).
 
     The callable is traced once into symbolic expressions when the model is
     compiled, so no Python runs at evaluation time and the field can be
@@ -109,9 +113,9 @@ class UserField(Field):
     function: Callable
     label: str = "user"
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         try:
-            out = self.function(x, y)
+            out = self.function(x, y, t) if takes_time(self.function) else self.function(x, y)
         except Exception as exc:  # the user's code: report, don't crash
             raise ScenarioError(f"user current callable failed on CasADi symbols: {exc}",
                                 "current") from None
@@ -126,7 +130,7 @@ class UserField(Field):
 
 @dataclass(frozen=True)
 class ExpressionField(Field):
-    """A current given as two expression strings of x and y (safe parser, no eval).
+    """A current given as two expression strings of x, y [m] and t [s] (safe parser, no eval).
 
     The strings are parsed when the field is made, so a bad one is a
     ScenarioError (key ``stream.u`` / ``stream.v``) before anything runs."""
@@ -134,10 +138,10 @@ class ExpressionField(Field):
     v: str = "0"
 
     def __post_init__(self):
-        self.velocity(ca.SX.sym("x"), ca.SX.sym("y"))
+        self.velocity(ca.SX.sym("x"), ca.SX.sym("y"), ca.SX.sym("t"))
 
-    def velocity(self, x, y):
-        names = {"x": x, "y": y}
+    def velocity(self, x, y, t):
+        names = {"x": x, "y": y, "t": t}
         return (parse_expression(self.u, names, "stream.u"),
                 parse_expression(self.v, names, "stream.v"))
 
@@ -147,10 +151,10 @@ class SumField(Field):
     """The sum of several fields, Eq. 3.3-3.4 (stream plus sandbars)."""
     parts: tuple = field(default_factory=tuple)
 
-    def velocity(self, x, y):
+    def velocity(self, x, y, t):
         u, v = 0.0 * x, 0.0 * y
         for part in self.parts:
-            du, dv = part.velocity(x, y)
+            du, dv = part.velocity(x, y, t)
             u, v = u + du, v + dv
         return u, v
 
@@ -168,28 +172,81 @@ class ScaledField(Field):
     base: Field
     scale: float
 
-    def velocity(self, x, y):
-        u, v = self.base.velocity(x, y)
+    def velocity(self, x, y, t):
+        u, v = self.base.velocity(x, y, t)
         return self.scale * u, self.scale * v
+
+
+def takes_time(function) -> bool:
+    """Whether a user's callable takes a third argument, the time t."""
+    try:
+        params = inspect.signature(function).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature: (x, y)
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 3 or any(p.kind is p.VAR_POSITIONAL for p in params)
+
+
+@dataclass(frozen=True)
+class LocalWind:
+    """The wind at one place and time: ``speed`` W [m/s] and ``direction`` beta [rad]
+    (numbers or CasADi expressions), what a vehicle's dynamics see."""
+    speed: object
+    direction: object
 
 
 @dataclass(frozen=True)
 class Wind:
-    """Steady wind of ``speed`` W [m/s] from direction beta, Eq. 3.5.
+    """Wind of ``speed`` W [m/s] blowing to direction beta, Eq. 3.5.
 
     ``direction_deg`` is counter-clockwise from +x (the direction the wind blows to).
+    These two numbers are the steady wind of the thesis, and the *reference* wind of a
+    varying one: the sail's range is centred on it and the guesses use it.  The wind
+    varies when ``speed_expr`` / ``direction_expr`` (expression strings of x [m], y [m]
+    and t [s]; the direction in degrees) or ``field`` (the air's velocity (u, v), e.g.
+    a :class:`~apf_ocp.gridded.GridField` read from ``[wind] data``) are given; then
+    :meth:`at` gives the local wind the dynamics use.
     """
     speed: float = 0.0
     direction_deg: float = 0.0
+    speed_expr: str = ""
+    direction_expr: str = ""
+    field: Field | None = None
 
     def __post_init__(self):
         number(self.speed, "wind.speed", nonnegative=True)
         number(self.direction_deg, "wind.direction_deg")
+        if self.field is not None and (self.speed_expr or self.direction_expr):
+            raise ScenarioError("give the wind as data or as expressions, not both", "wind.data")
+        if self.field is not None and not isinstance(self.field, Field):
+            raise ScenarioError("must be a field from apf_ocp.fields (the air's velocity)", "wind.field")
+        s = ca.SX.sym("s")
+        self.at(s, s, s)  # parse now: a bad expression is a ScenarioError naming its key
 
     @property
     def direction(self) -> float:
         """beta in radians."""
         return math.radians(self.direction_deg)
 
+    @property
+    def varies(self) -> bool:
+        """Whether the wind is given as expressions or data (it may then vary in space and time)."""
+        return bool(self.speed_expr or self.direction_expr or self.field is not None)
+
     def vector(self) -> tuple[float, float]:
         return self.speed * math.cos(self.direction), self.speed * math.sin(self.direction)
+
+    def steady(self) -> "Wind":
+        """The reference wind alone (steady and uniform)."""
+        return Wind(self.speed, self.direction_deg) if self.varies else self
+
+    def at(self, x, y, t) -> LocalWind:
+        """The wind at (x, y) [m] and time t [s] (CasADi expressions)."""
+        if self.field is not None:
+            u, v = self.field.velocity(x, y, t)
+            return LocalWind(ca.sqrt(u * u + v * v), ca.atan2(v, u))
+        names = {"x": x, "y": y, "t": t}
+        speed = parse_expression(self.speed_expr, names, "wind.speed_expr") if self.speed_expr else self.speed
+        direction = (parse_expression(self.direction_expr, names, "wind.direction_expr") * (math.pi / 180.0)
+                     if self.direction_expr else self.direction)
+        return LocalWind(speed, direction)

@@ -76,10 +76,13 @@ def rollout_function(scenario, n: int, steps: int, mu: float = 0.2) -> ca.Functi
         raise ScenarioError("pseudo-obstacle fitting needs a motorboat or sailboat", "vehicle.type",
                             scenario.source)
     model = compile_model(scenario)
+    if not model.steady:
+        raise ScenarioError("pseudo-obstacle fitting differentiates a rollout in a steady field; this one changes "
+                            "in time", "stream", scenario.source)
     x = ca.SX.sym("x", model.nx)
     p = ca.SX.sym("p", 3 * n)
     u = _law(scenario, model, x, p, n, mu)
-    step = ca.Function("apf_closed_loop_step", [x, p], [model.step(x, u, scenario.apf.dt)])
+    step = ca.Function("apf_closed_loop_step", [x, p], [model.step(x, u, scenario.apf.dt, 0.0)])
     x0 = ca.MX.sym("x0", model.nx)
     pm = ca.MX.sym("p", 3 * n)
     roll = step.mapaccum("rollout", steps)

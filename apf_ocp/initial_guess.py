@@ -20,11 +20,12 @@ from .transcription import Solution
 TIME_FACTORS = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)
 
 
-def rollout(step: ca.Function, x0, controls, dt) -> np.ndarray:
-    """States under piecewise-constant ``controls`` through ``step`` (N+1 rows)."""
+def rollout(step: ca.Function, x0, controls, dt, t0: float = 0.0) -> np.ndarray:
+    """States under piecewise-constant ``controls`` through ``step(x, u, dt, t)``
+    from time t0 [s] (N+1 rows)."""
     xs = [np.asarray(x0, float)]
-    for u in controls:
-        xs.append(np.asarray(step(xs[-1], u, dt)).ravel())
+    for k, u in enumerate(controls):
+        xs.append(np.asarray(step(xs[-1], u, dt, t0 + k * dt)).ravel())
     return np.array(xs)
 
 
@@ -110,19 +111,19 @@ def apf_guess(problem) -> np.ndarray:
 
 
 def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxation=None) -> ca.Function:
-    """``x -> w``: the APF law (``law_function``, see
-    :func:`apf_ocp.guidance.apf.apf_law_function`) rolled out open loop from x over
-    ``nlp``'s horizon in the planner's model (intervals of ``dt``), as a guess for
-    an RH NLP: controls clipped into the bounds, or mapped to the relaxed control
-    set.  One Function, so the RH update can form its own cold start."""
+    """``(x, t) -> w``: the APF law (``law_function``, see
+    :func:`apf_ocp.guidance.apf.apf_law_function`) rolled out open loop from x at
+    time t [s] over ``nlp``'s horizon in the planner's model (intervals of ``dt``),
+    as a guess for an RH NLP: controls clipped into the bounds, or mapped to the
+    relaxed control set.  One Function, so the RH update can form its own cold start."""
     from .guidance.apf import initial_memory
     nx = planner.nx
-    x, mem = ca.SX.sym("x", nx), ca.SX.sym("memory", len(initial_memory()))
-    u, mem_next, _, _ = law_function(x, mem)
-    step = ca.Function("apf_guess_step", [ca.vertcat(x, mem)],
-                       [ca.vertcat(planner.planner_step(x, u, dt), mem_next), u])
-    x0 = ca.MX.sym("x", nx)
-    roll, us = step.mapaccum(nlp.N)(ca.vertcat(x0, ca.DM(initial_memory())))
+    x, mem, t = ca.SX.sym("x", nx), ca.SX.sym("memory", len(initial_memory())), ca.SX.sym("t")
+    u, mem_next, _, _ = law_function(x, mem, t)
+    step = ca.Function("apf_guess_step", [ca.vertcat(x, mem, t)],
+                       [ca.vertcat(planner.planner_step(x, u, dt, t), mem_next, t + dt), u])
+    x0, t0 = ca.MX.sym("x", nx), ca.MX.sym("t")
+    roll, us = step.mapaccum(nlp.N)(ca.vertcat(x0, ca.DM(initial_memory()), t0))
     states = ca.horzcat(x0, roll[:nx, :])
     if relaxation is not None:  # the APF's sail angles as pushes
         uu = ca.SX.sym("u", us.size1())
@@ -130,4 +131,4 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
     else:
         lo, hi = nlp.control_bounds(0)
         us = ca.fmin(ca.fmax(us, ca.DM(lo)), ca.DM(hi))
-    return ca.Function("apf_plan_guess", [x0], [nlp.pack(states, us)], ["x"], ["w"])
+    return ca.Function("apf_plan_guess", [x0, t0], [nlp.pack(states, us)], ["x", "t"], ["w"])

@@ -112,15 +112,15 @@ PATH_MARGIN = 0.25
 
 
 def path_constraints(islands, step, samples: int = PATH_SAMPLES, margin: float = PATH_MARGIN):
-    """``state_path(x, u, dt) -> [g <= 0]`` for :class:`~apf_ocp.transcription.MultipleShooting`:
+    """``state_path(x, u, dt, t) -> [g <= 0]`` for :class:`~apf_ocp.transcription.MultipleShooting`:
     the position at the node and at ``samples - 1`` points along the interval (the
     discrete model ``step`` over fractions of dt) lies outside each island grown by
     ``margin``, so the plan's path between nodes stays outside too (the check in
     tests/test_islands.py re-simulates plans at 0.01 s)."""
-    def state_path(x, u, dt):
+    def state_path(x, u, dt, t):
         g = []
         for j in range(samples):
-            p = x[:2] if j == 0 else step(x, u, dt * j / samples)[:2]
+            p = x[:2] if j == 0 else step(x, u, dt * j / samples, t)[:2]
             for island in islands:
                 grown = (1.0 + margin / island.size) ** 2
                 g.append(grown - island.level(p))

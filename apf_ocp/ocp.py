@@ -21,12 +21,13 @@ import numpy as np
 from .checks import integer
 from .contact import first_contact
 from .discretization import step_function, thesis_step
+from .domain import check_current, grid_bounds, left_grids
 from .errors import ScenarioError
 from .islands import path_constraints
 from .initial_guess import apf_guess, guesses, interpolate_solution, rollout
 from .model import Model, compile_model
 from .results import Result
-from .simulate import ENDINGS, Law, build_result, check_current, goal_state, initial_state, simulate
+from .simulate import ENDINGS, Law, build_result, goal_state, initial_state, simulate
 from .transcription import MultipleShooting, Solution
 
 #: RK4 substeps per interval for the open-loop check on the true plant
@@ -57,10 +58,11 @@ class OCPProblem:
     def nodes(self):
         return self.nlp.N
 
-    def parameters(self, start=None, goal=None) -> np.ndarray:
+    def parameters(self, start=None, goal=None, t0: float = 0.0) -> np.ndarray:
+        """p = [start, goal, t0]: t0 [s] is the absolute time of the start."""
         start = initial_state(self.scenario) if start is None else np.asarray(start, float)
         goal = goal_state(self.scenario) if goal is None else np.asarray(goal, float)
-        return np.concatenate([start, goal])
+        return np.concatenate([start, goal, [t0]])
 
 
 def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solver_options=None,
@@ -95,22 +97,25 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
         path = vehicle.path_constraints
     else:
         nu = len(relaxation.controls)
-        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
-        cur = planner.planner_current(xs[:2])
-        dynamics = ca.Function("relaxed_dynamics", [xs, ws], [relaxation.dynamics(xs, ws, (cur[0], cur[1]))])
+        xs, ws, ts = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("t")
+        cur = planner.planner_current(xs[:2], ts)
+        dynamics = ca.Function("relaxed_dynamics", [xs, ws, ts], [relaxation.dynamics(xs, ws, (cur[0], cur[1]))])
         lbu, ubu, path = relaxation.lbu, relaxation.ubu, relaxation.path
     if settings.discretization == "thesis" and not vehicle.has_velocity_state:
         raise ScenarioError("the thesis discretization needs a motorboat or sailboat", "ocp.discretization",
                             scenario.source)
+    if settings.discretization == "thesis" and not planner.steady:
+        raise ScenarioError("the thesis discretization integrates a steady parabolic stream in closed form",
+                            "ocp.discretization", scenario.source)
     if settings.discretization == "thesis":  # the acceleration rows of the (relaxed) dynamics, held
         xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-        accel = ca.Function("accel", [xs, us], [dynamics(xs, us)[2:4]])
+        accel = ca.Function("accel", [xs, us], [dynamics(xs, us, 0.0)[2:4]])
         step = thesis_step(scenario, accel, nu, scale)
     else:
         step = step_function(dynamics, settings.substeps, "planner_rk4")
-    lbx, ubx = [-math.inf] * nx, [math.inf] * nx
+    lbx, ubx = grid_bounds(planner.planner_grids, nx)  # the plan stays on the data it plans with
     if settings.banks and scenario.width is not None:
-        lbx[1], ubx[1] = 0.0, scenario.width
+        lbx[1], ubx[1] = max(lbx[1], 0.0), min(ubx[1], scenario.width)
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
                            tol=settings.tol, free_terminal=(0,) if settings.free_final_x else (),
@@ -132,7 +137,7 @@ def check_current_speed(model: Model, points) -> None:
     the goal is bad input: no boat here goes that fast, and the NLP's scaling breaks
     (fatrop was seen never to return on v = 1e6 x)."""
     sc = model.scenario
-    uv = np.asarray(model.current(np.asarray(points, float)))
+    uv = np.asarray(model.current(np.asarray(points, float), 0.0))
     speed = np.hypot(uv[0], uv[1])
     k = int(np.argmax(speed))
     if speed[k] > sc.mission.max_speed:
@@ -306,7 +311,7 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
              "integrator": f"RK4, {CHECK_SUBSTEPS} substeps per interval, true current"}
     if sc.vehicle.has_velocity_state:
         check["velocity_error"] = float(np.linalg.norm(truth[-1][2:4] - goal[2:4]))
-    knows = settings.knowledge_scale
+    knows = settings.knowledge_scale if sc.planner_current is None else -1.0  # a forecast is not the truth
     if not best.success:
         status = "infeasible" if "nfeasible" in best.return_status else "not_converged"
         message = f"solver: {best.return_status}"
@@ -336,10 +341,11 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
         controls, control_t = controls[:k + 1], t
         status = "hit_bank" if contact.kind == "bank" else "collision"
         message = f"the plan reaches {'a bank' if contact.kind == 'bank' else 'an island'} at t = {t[-1]:.3f} s"
-    if not (knows == 1.0 or settings.discretization == "thesis") or not best.success:
+    off_grid = left_grids(model.grids, np.asarray(states)[:, :2].T, t)[0] >= 0 if model.grids else False
+    if not (knows == 1.0 or settings.discretization == "thesis") or not best.success or off_grid:
         # the propagated OCP, and any plan whose solve failed (its states need not satisfy the model,
         # nor start at the start): the plan's controls open loop on the true plant, which ends the run
-        # at the finish line, a bank or an island
+        # at the finish line, a bank or an island (or, a plan that leaves the true field's data, there)
         roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
         t, states, controls, control_t, ended = roll.t, roll.states, roll.controls, roll.t, roll.ended
         if ended in ENDINGS:

@@ -7,10 +7,11 @@ import numpy as np
 from .model import compile_model
 
 
-def _grid_eval(fn, X, Y):
+def _grid_eval(fn, X, Y, t=0.0):
+    """``fn`` at the points (X, Y) [m] (and time t [s], for Functions of (r, t))."""
     pts = np.vstack([X.ravel(), Y.ravel()])
-    out = np.asarray(fn.map(pts.shape[1])(pts))
-    return out
+    args = [pts] + ([t] if fn.n_in() > 1 else [])
+    return np.asarray(fn.map(pts.shape[1])(*args))
 
 
 def _domain(scenario, results, margin=0.08):

@@ -15,7 +15,8 @@ from typing import Any
 from .errors import ScenarioError
 
 #: every status a Result may have (docs/api.md#statuses)
-STATUSES = ("converged", "not_converged", "infeasible", "hit_bank", "collision", "diverged", "interrupted")
+STATUSES = ("converged", "not_converged", "infeasible", "hit_bank", "collision", "diverged", "interrupted",
+            "left_grid")
 
 
 @dataclass

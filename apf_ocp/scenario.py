@@ -18,6 +18,7 @@ from . import fields as F
 from . import potentials as P
 from .checks import number, string, vector2
 from .errors import ScenarioError
+from .gridded import grid_fields
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
 from .islands import Island, check_outside
 from .vehicles import KinematicSailboat, Sailboat, Vehicle
@@ -27,8 +28,11 @@ from .vehicles import KinematicSailboat, Sailboat, Vehicle
 class Scenario:
     """Everything that defines a guidance problem.
 
-    ``current`` is a :mod:`apf_ocp.fields` field or a callable ``(x, y) -> (u, v)``
-    of CasADi symbols; ``vehicle`` one of :mod:`apf_ocp.vehicles`; ``start`` and
+    ``current`` is a :mod:`apf_ocp.fields` field (analytic, or gridded data: a
+    :class:`~apf_ocp.gridded.GridField`) or a callable ``(x, y) -> (u, v)`` or
+    ``(x, y, t) -> (u, v)`` of CasADi symbols; ``planner_current``, when given, is
+    what the guidance believes instead (a forecast: another field or callable; the
+    methods' ``current_knowledge`` scales it); ``vehicle`` one of :mod:`apf_ocp.vehicles`; ``start`` and
     ``goal`` positions [m]; ``width`` [m] the stream width (banks at y = 0 and
     y = width; ``None`` for no banks, taken from a :class:`ParabolicStream` when
     not given); ``obstacles`` guidance-only repulsive potentials; ``islands``
@@ -49,19 +53,17 @@ class Scenario:
     continuous: ContinuousSettings | None = None
     hybrid: HybridSettings | None = None
     width: float | None = None
+    planner_current: Any = None
     source: str = "<python>"
 
     def __post_init__(self):
         set_ = object.__setattr__
         try:
             string(self.name, "name")
-            current = self.current
-            if not isinstance(current, F.Field):
-                if not callable(current):
-                    raise ScenarioError("must be a field from apf_ocp.fields or a callable (x, y) -> (u, v)",
-                                        "current")
-                current = F.UserField(current)
+            current = _as_field(self.current, "current")
             set_(self, "current", current)
+            if self.planner_current is not None:
+                set_(self, "planner_current", _as_field(self.planner_current, "planner.stream"))
             if not isinstance(self.vehicle, Vehicle):
                 raise ScenarioError("must be a vehicle from apf_ocp.vehicles", "vehicle")
             set_(self, "start", vector2(self.start, "mission.start"))
@@ -115,6 +117,7 @@ class Scenario:
                     if not 0.0 <= y <= width:
                         raise ScenarioError(f"y = {y:g} is outside the stream (0 <= y <= {width:g})", key)
             set_(self, "width", width)
+            self._check_grids()
             if self.start == self.goal:
                 raise ScenarioError("start and goal are the same point", "mission.goal")
             if self.mission.finish == "line" and self.start[1] == self.goal[1]:
@@ -122,6 +125,24 @@ class Scenario:
                                     'use finish = "goal"', "mission.finish")
         except ScenarioError as err:
             raise err.located(self.source) from None
+
+    def _check_grids(self):
+        """The start and the goal lie on every gridded field (where the field stops at its
+        border), and the mission's t = 0 within its time span."""
+        wind_field = self.wind.field if self.wind is not None else None
+        for label, field_ in (("", self.current), ("the wind's ", wind_field), ("the planner's ", self.planner_current)):
+            for grid in grid_fields(field_) if field_ is not None else ():
+                if grid.time is not None and not grid.time[0] <= 0.0 <= grid.time[-1]:
+                    raise ScenarioError(f"the mission starts at t = 0, outside {label}data's time span "
+                                        f"[{grid.time[0]:g}, {grid.time[-1]:g}] s ({grid.label})",
+                                        grid.key.rsplit(".", 1)[0] + ".time_offset")
+                if grid.outside != "stop":
+                    continue
+                for key, point in (("mission.start", self.start), ("mission.goal", self.goal)):
+                    if grid.outside_of(point[0], point[1], 0.0):
+                        raise ScenarioError(f"({point[0]:g}, {point[1]:g}) is outside {label}gridded data "
+                                            f"{grid.label}: {grid.describe_extent()} (or set "
+                                            f"{grid.key.rsplit('.', 1)[0]}.outside = \"clamp\")", key)
 
     # -- derived pieces
     def potential(self) -> P.PotentialSum:
@@ -142,6 +163,14 @@ class Scenario:
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
+
+
+def _as_field(value, key):
+    if isinstance(value, F.Field):
+        return value
+    if not callable(value):
+        raise ScenarioError("must be a field from apf_ocp.fields or a callable (x, y[, t]) -> (u, v)", key)
+    return F.UserField(value)
 
 
 def _stream_width(current) -> float | None:

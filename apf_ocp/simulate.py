@@ -5,7 +5,9 @@ true current); a guidance law sees only the state and its own model.  Every
 closed-loop method (APF, continuous control, the RH hybrid) is a :class:`Law`
 that :func:`simulate` drives; no other code advances the plant.  A run ends at
 the finish line, at the goal (within goal_tol, at most speed_tol), at
-``t_max``, at the step cap, or when the state stops being finite.
+``t_max``, at the step cap, when the state stops being finite, or when the path
+leaves the true field's gridded data (``left_grid``).  The plant and the law see
+the absolute time t [s] from the start.
 """
 from __future__ import annotations
 
@@ -18,8 +20,8 @@ from types import MappingProxyType
 import numpy as np
 
 from .contact import BANK_TOL, first_contact, root_in_step
+from .domain import check_current, left_grids
 from .errors import ScenarioError, caused_by_interrupt
-from .fields import ExpressionField
 from .model import Model
 from .results import Compute, Result
 
@@ -29,7 +31,7 @@ MAX_STEPS = 10_000_000
 #: vehicle's limit (below: an NLP's constraint tolerance); it is clipped either way
 LIMIT_TOL = 1e-6
 #: run endings that are the Result's status (the message says where and when)
-ENDINGS = ("hit_bank", "collision", "diverged", "interrupted")
+ENDINGS = ("hit_bank", "collision", "diverged", "interrupted", "left_grid")
 
 
 class Law:
@@ -93,14 +95,14 @@ def goal_state(scenario) -> np.ndarray:
     return np.array(x, float)
 
 
-def ground_velocities(model: Model, states, controls) -> np.ndarray:
-    """Ground velocity at every node; a node uses the control of the interval it starts
-    (the last node the last control)."""
+def ground_velocities(model: Model, states, controls, t) -> np.ndarray:
+    """Ground velocity at every node (at its time t [s]); a node uses the control of the
+    interval it starts (the last node the last control)."""
     n = len(states)
     out = np.zeros((n, 2))
     for k in range(n):
         u = controls[min(k, len(controls) - 1)] if len(controls) else np.zeros(model.nu)
-        out[k] = np.asarray(model.ground_velocity(states[k], u)).ravel()
+        out[k] = np.asarray(model.ground_velocity(states[k], u, t[k])).ravel()
     return out
 
 
@@ -145,11 +147,18 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
             u, ratio = scenario.vehicle.apply_limits(command, scenario.wind)
             roll.max_command_ratio = max(roll.max_command_ratio, ratio)
             roll.limited_steps += int(ratio > 1.0 + LIMIT_TOL)
-            x_next, positions = (np.asarray(v) for v in model.step_path(x, u, dt))
+            x_next, positions = (np.asarray(v) for v in model.step_path(x, u, dt, t))
             x_next = x_next.ravel()
-            speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x_next, u)).ravel()))
+            if model.grids:  # off the data the interpolated field is 0, not the current: stop before
+                on = positions if scenario.width is None else np.vstack(  # past a bank: the bank's end rules
+                    [positions[0], np.clip(positions[1], 0.0, scenario.width)])
+                off, why = left_grids(model.grids, on, t + dt * np.linspace(0, 1, positions.shape[1]))
+                if off >= 0:
+                    roll.ended, roll.detail = "left_grid", why
+                    break
+            speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x_next, u, t + dt)).ravel()))
             if not np.all(np.isfinite(x_next)):  # a current that is not finite here is bad input
-                check_current(model, np.c_[x[:2], positions], f"where the run goes at t = {t:.4g} s")
+                check_current(model, np.c_[x[:2], positions], f"where the run goes at t = {t:.4g} s", t)
             if not (np.all(np.isfinite(x_next)) and speed <= mission.max_speed):
                 roll.ended = "diverged"
                 roll.detail = (f"the state became non-finite at t = {t + dt:.4g} s" if not np.isfinite(speed)
@@ -159,7 +168,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
             cmd.append(law.commanded_position)
             contact = first_contact(scenario, positions, line_y)
             if contact is not None:
-                h, x_next = _contact_state(model, x, u, dt, positions.shape[1] - 1, contact)
+                h, x_next = _contact_state(model, x, u, dt, t, positions.shape[1] - 1, contact)
                 roll.ended = "hit_bank" if contact.kind == "bank" else "collision"
                 roll.detail = _contact_text(scenario, contact, t + h, x_next)
                 t = t + h
@@ -184,7 +193,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
                 roll.ended = "finish_line"
                 break
             if mission.finish == "goal" or law.stops_at_goal:
-                speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u)).ravel()))
+                speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u, t)).ravel()))
                 if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
                     roll.ended = "goal"
                     break
@@ -201,22 +210,6 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     roll.t, roll.states = np.array(ts), np.array(xs)
     roll.controls = np.array(us).reshape(len(us), model.nu)
     return roll
-
-
-def check_current(model: Model, points, where: str) -> None:
-    """Raise ScenarioError, naming the current's key and the point, where the true current
-    is not finite at one of ``points`` (2 x n) [m] (e.g. u = "1/(x-80)" at x = 80)."""
-    P = np.asarray(points, float)
-    for p in P.T:
-        if not np.all(np.isfinite(p)):
-            continue
-        uv = np.asarray(model.current(p)).ravel()
-        if not np.all(np.isfinite(uv)):
-            sc = model.scenario
-            expression = any(isinstance(f, ExpressionField) for f in getattr(sc.current, "parts", (sc.current,)))
-            key = ("stream.u" if not np.isfinite(uv[0]) else "stream.v") if expression else "current"
-            raise ScenarioError(f"the current is {uv[0]:g}, {uv[1]:g} (not finite) at ({p[0]:.6g}, {p[1]:.6g}) m, "
-                                f"{where}", key, sc.source)
 
 
 class _CtrlC:
@@ -238,22 +231,28 @@ class _CtrlC:
             self._previous = None
 
 
-def _contact_state(model, x, u, dt, substeps, contact):
-    """(time into the step, state) where the path meets the bank (exactly, by a
-    root of y - bank on the plant) or the island's shore (along the chord)."""
+def _contact_state(model, x, u, dt, t, substeps, contact):
+    """(time into the step, state) where the path from (x, t) meets the bank (exactly,
+    by a root of y - bank on the plant) or the island's shore (along the chord)."""
     h = contact.time(dt, substeps)
+    step = _step_from(model, t)
     if contact.kind == "bank":
         lo, hi = contact.segment * dt / substeps, (contact.segment + 1) * dt / substeps
         f = (lambda xx: xx[1] - contact.bank_y)
-        x_lo = np.asarray(model.step(x, u, lo)).ravel() if lo > 0 else x
-        x_hi = np.asarray(model.step(x, u, hi)).ravel()
+        x_lo = np.asarray(step(x, u, lo)).ravel() if lo > 0 else x
+        x_hi = np.asarray(step(x, u, hi)).ravel()
         if f(x_lo) * f(x_hi) < 0:
-            h, xh = root_in_step(model.step, x, u, lo, hi, f, f(x_lo), f(x_hi))
+            h, xh = root_in_step(step, x, u, lo, hi, f, f(x_lo), f(x_hi))
         else:
-            xh = np.asarray(model.step(x, u, h)).ravel() if h > 0 else x.copy()
+            xh = np.asarray(step(x, u, h)).ravel() if h > 0 else x.copy()
         xh[1] = contact.bank_y  # on the bank, not a rounding error beyond it
         return h, xh
-    return h, (np.asarray(model.step(x, u, h)).ravel() if h > 0 else x.copy())
+    return h, (np.asarray(step(x, u, h)).ravel() if h > 0 else x.copy())
+
+
+def _step_from(model, t):
+    """The plant's step (x, u, h) -> x_next from time t [s]."""
+    return lambda x, u, h: model.step(x, u, h, t)
 
 
 def _contact_text(scenario, contact, t, x) -> str:
@@ -273,7 +272,7 @@ def _end_on_line(model, ts, xs, u, goal_y):
     f0, f1 = x0[1] - goal_y, xs[-1][1] - goal_y
     if f0 * f1 >= 0:
         return
-    h, xs[-1] = root_in_step(model.step, x0, u, 0.0, dt, lambda xx: xx[1] - goal_y, f0, f1)
+    h, xs[-1] = root_in_step(_step_from(model, ts[-2]), x0, u, 0.0, dt, lambda xx: xx[1] - goal_y, f0, f1)
     xs[-1][1] = goal_y  # the root holds to 1e-12 m: on the line, not a rounding error past it (or past a bank)
     ts[-1] = ts[-2] + h
 
@@ -282,7 +281,7 @@ def metrics(model: Model, states, controls, t) -> dict:
     """t_f, final state, x-distance from goal, position error, final speed, total distance."""
     scenario = model.scenario
     goal = np.asarray(scenario.goal, float)
-    vel = ground_velocities(model, states, controls)
+    vel = ground_velocities(model, states, controls, t)
     final = states[-1]
     path = np.diff(states[:, :2], axis=0)
     return {

@@ -67,16 +67,18 @@ class Solution:
 class MultipleShooting:
     """A minimum-time (or time + terminal cost) OCP over ``nodes`` intervals.
 
-    ``step(x, u, dt) -> x_next`` is the discrete model (a CasADi Function);
+    ``step(x, u, dt, t) -> x_next`` is the discrete model (a CasADi Function) from
+    absolute time t [s]: node k is at t0 + k T/N, t0 the last parameter;
     ``lbu``/``ubu`` box the controls, ``lbx``/``ubx`` the states (banks),
     ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm), and
-    ``state_path(x_k, u_k, dt)`` inequalities of a stage's state, control and
-    interval length (islands at the node and along the interval).
+    ``state_path(x_k, u_k, dt, t_k)`` inequalities of a stage's state, control,
+    interval length and time (islands at the node and along the interval).
     The final time is a variable in [t_min, t_max], or the constant
     ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
     ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
-    indices in ``free_terminal``.  Parameters p = [x_start, x_goal, extra...].
+    indices in ``free_terminal``.  Parameters p = [x_start, x_goal, extra..., t0]
+    (t0 [s] the absolute time of the first node; 0 unless the fields change in time).
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
@@ -96,8 +98,8 @@ class MultipleShooting:
         sym = {"SX": ca.SX, "MX": ca.MX}[symbolic].sym
         Z = [sym(f"z{k}", self.nz) for k in range(N + 1)]
         U = [sym(f"u{k}", nu) for k in range(N)]
-        p = sym("p", 2 * nx + n_extra_p)
-        x_start, x_goal = p[:nx], p[nx:2 * nx]
+        p = sym("p", 2 * nx + n_extra_p + 1)
+        x_start, x_goal, t0 = p[:nx], p[nx:2 * nx], p[-1]
         self.np = p.numel()
         lbx = [-math.inf] * nx if lbx is None else list(lbx)
         ubx = [math.inf] * nx if ubx is None else list(ubx)
@@ -108,18 +110,20 @@ class MultipleShooting:
             gp = path(u_sym)
             if gp:
                 path_fn = ca.Function("path", [u_sym], [ca.vertcat(*gp)])
-        z_sym, u_sym = ca.SX.sym("z", self.nz), ca.SX.sym("u", nu)
+        z_sym, u_sym, t_sym = ca.SX.sym("z", self.nz), ca.SX.sym("u", nu), ca.SX.sym("t")
         if self.fixed_time is None:
-            stage = ca.vertcat(step(z_sym[:nx], u_sym, z_sym[nx] / N), z_sym[nx])
+            stage = ca.vertcat(step(z_sym[:nx], u_sym, z_sym[nx] / N, t_sym), z_sym[nx])
         else:
-            stage = step(z_sym, u_sym, self.fixed_time / N)
-        stage_fn = ca.Function("stage", [z_sym, u_sym], [stage])
+            stage = step(z_sym, u_sym, self.fixed_time / N, t_sym)
+        stage_fn = ca.Function("stage", [z_sym, u_sym, t_sym], [stage])
         state_path_fn = None
         if state_path is not None:
             dt_sym = z_sym[nx] / N if self.fixed_time is None else self.fixed_time / N
-            gs = state_path(z_sym[:nx], u_sym, dt_sym)
+            gs = state_path(z_sym[:nx], u_sym, dt_sym, t_sym)
             if gs:
-                state_path_fn = ca.Function("state_path", [z_sym, u_sym], [ca.vertcat(*gs)])
+                state_path_fn = ca.Function("state_path", [z_sym, u_sym, t_sym], [ca.vertcat(*gs)])
+        # node k's absolute time t0 + k T/N (T from stage k's own copy, so each stage stays local)
+        times = [t0 + k * (Z[k][nx] if self.fixed_time is None else self.fixed_time) / N for k in range(N)]
         w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
         self._z_index, self._u_index, self._g_stage = [], [], []
 
@@ -130,7 +134,7 @@ class MultipleShooting:
 
         mapped = None
         if symbolic == "MX":  # all stages in one mapped call: its derivatives are loops in C, not N copies
-            mapped = ca.horzsplit(stage_fn.map(N)(ca.horzcat(*Z[:N]), ca.horzcat(*U)))
+            mapped = ca.horzsplit(stage_fn.map(N)(ca.horzcat(*Z[:N]), ca.horzcat(*U), ca.horzcat(*times)))
         for k in range(N + 1):  # stage-wise: z_k, u_k; then stage k's constraints
             self._z_index.append(range(len(lbw), len(lbw) + self.nz))
             w.append(Z[k])
@@ -146,13 +150,13 @@ class MultipleShooting:
             lbw += list(lbu)
             ubw += list(ubu)
             first = len(lbg)
-            F = stage_fn(Z[k], U[k]) if mapped is None else mapped[k]
+            F = stage_fn(Z[k], U[k], times[k]) if mapped is None else mapped[k]
             add_g(Z[k + 1] - F, [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
             if path_fn is not None:
                 gk = path_fn(U[k])
                 add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
             if state_path_fn is not None:
-                gk = state_path_fn(Z[k], U[k])
+                gk = state_path_fn(Z[k], U[k], times[k])
                 add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
             self._g_stage.append(range(first, len(lbg)))
         xN = Z[N][:nx]

@@ -266,8 +266,8 @@ class Sailboat(Vehicle):
         return relaxation.radius - ca.dot(c, direction) + self.drag_max * ca.fmax(0, direction[1])
 
     def relaxation(self, wind):
-        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
-            return None  # only the full half circle of sail angles is a whole circle of pushes
+        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0 or wind.varies:
+            return None  # only the full half circle of sail angles is a whole circle of pushes (and a steady wind one circle)
         center, radius, sail_angle = push_circle(wind)
         W = wind.speed
 
@@ -312,7 +312,7 @@ class KinematicSailboat(Vehicle):
         return control, f" sail={math.degrees(control[0]):.0f}deg"
 
     def relaxation(self, wind):
-        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0:
+        if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0 or wind.varies:
             return None
         center, radius, sail_angle = push_circle(wind)
         W = wind.speed

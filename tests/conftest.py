@@ -70,7 +70,7 @@ def tight_integrator(model, dt: float):
     if key not in _INTEGRATORS:
         x = ca.MX.sym("x", model.nx)
         u = ca.MX.sym("u", model.nu)
-        dae = {"x": x, "p": u, "ode": model.dynamics(x, u)}
+        dae = {"x": x, "p": u, "ode": model.dynamics(x, u, 0.0)}
         opts = {"abstol": 1e-14, "reltol": 1e-14, "max_num_steps": 1000000}
         _INTEGRATORS[key] = (model, ca.integrator("tight", "cvodes", dae, 0.0, float(dt), opts))
     return _INTEGRATORS[key][1]

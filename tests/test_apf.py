@@ -145,7 +145,7 @@ def test_resimulated_final_state_matches_result(name):
 def test_reported_final_ground_velocity(name):
     sc, r = run(name)
     model = apf_ocp.compile_model(sc)
-    c = np.asarray(model.current(ca.DM([r.final_state["x"], r.final_state["y"]]))).ravel()
+    c = np.asarray(model.current(ca.DM([r.final_state["x"], r.final_state["y"]]), 0.0)).ravel()
     vw = np.array([r.trajectory["vx_water"][-1], r.trajectory["vy_water"][-1]])
     assert [r.final_state["vx"], r.final_state["vy"]] == pytest.approx(list(c + vw), abs=1e-9)
 
@@ -206,9 +206,9 @@ def _check_inversion(use_drag, offset_deg, drag, dt, x, y, vx, vy):
     inv.previous = None
     theta = math.radians(130.0 + offset_deg)
     state = np.array([x, y, vx, vy])
-    target = dt * np.asarray(model.dynamics(ca.DM(state), ca.DM([theta, drag]))).ravel()[2:]
+    target = dt * np.asarray(model.dynamics(ca.DM(state), ca.DM([theta, drag]), 0.0)).ravel()[2:]
     u, solved, _ = inv.solve(state, target, dt)
-    achieved = dt * np.asarray(model.dynamics(ca.DM(state), ca.DM(u))).ravel()[2:]
+    achieved = dt * np.asarray(model.dynamics(ca.DM(state), ca.DM(u), 0.0)).ravel()[2:]
     assert solved, (u, target, achieved)
     np.testing.assert_allclose(achieved, target, rtol=0, atol=1e-8)
     lo, hi = model.control_bounds()

@@ -234,7 +234,7 @@ def test_solve_rejects_a_keyword_that_is_not_a_field(motor):
 
 def test_a_single_string_is_one_override(motor):
     sc = load_scenario(MOTOR, "stream.u_max=2")
-    assert sc.current.velocity(0.0, 100.0)[0] == pytest.approx(2.0)
+    assert sc.current.velocity(0.0, 100.0, 0.0)[0] == pytest.approx(2.0)
     r = solve(MOTOR, "apf", overrides="apf.dt=0.2")
     assert r.settings["apf"]["dt"] == 0.2
     with pytest.raises(ScenarioError) as info:

@@ -155,7 +155,7 @@ def test_thrust_is_eq_3_13_minus_current_jacobian(case):
     rng = np.random.default_rng(20140344)
     for _ in range(8):
         x = np.array([rng.uniform(0, 200), rng.uniform(5, 195), rng.uniform(-5, 5), rng.uniform(-5, 5)])
-        a, phi_v = fn(x)
+        a, phi_v = fn(x, 0.0)
         a_np, phi_v_np = _thrust_np(x, kd, 7.0, Q_CONT, GOAL, knowledge, obstacle)
         np.testing.assert_allclose(np.asarray(a).ravel(), a_np, rtol=1e-10, atol=1e-12)
         assert float(phi_v) == pytest.approx(phi_v_np, rel=1e-10, abs=1e-14)
@@ -167,8 +167,8 @@ def test_thrust_saturation_keeps_direction():
     free = continuous_control_function(model, 3.0)
     clipped = continuous_control_function(model, 3.0, accel_max=1.0)
     x = np.array([80.0, 0.0, 0.0, 0.0])
-    a_free = np.asarray(free(x)[0]).ravel()
-    a_clip = np.asarray(clipped(x)[0]).ravel()
+    a_free = np.asarray(free(x, 0.0)[0]).ravel()
+    a_clip = np.asarray(clipped(x, 0.0)[0]).ravel()
     assert np.linalg.norm(a_free) > 1.0
     assert np.linalg.norm(a_clip) == pytest.approx(1.0, rel=1e-12)
     np.testing.assert_allclose(a_clip, a_free / np.linalg.norm(a_free), rtol=1e-12)

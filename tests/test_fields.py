@@ -19,7 +19,7 @@ coord = st.floats(min_value=-50.0, max_value=250.0, allow_nan=False)
 
 
 def _eval(fn, x, y):
-    return np.asarray(fn(ca.DM([x, y]))).ravel()
+    return np.asarray(fn(ca.DM([x, y]), 0.0)).ravel()
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,7 @@ def test_current_jacobian_matches_analytic_derivative(sail_model, sailboat_data,
         g = sandbar_np(x, y, b["xc"], b["yc"], b["sigma_x"], b["sigma_y"], b["u_max"])
         dudx += -g * (x - b["xc"]) / b["sigma_x"] ** 2
         dudy += -g * (y - b["yc"]) / b["sigma_y"] ** 2
-    J = np.asarray(sail_model.current_jacobian(ca.DM([x, y])))
+    J = np.asarray(sail_model.current_jacobian(ca.DM([x, y]), 0.0))
     assert J[0, 0] == pytest.approx(dudx, rel=1e-10, abs=1e-12)
     assert J[0, 1] == pytest.approx(dudy, rel=1e-10, abs=1e-12)
     assert np.all(J[1] == 0.0)
@@ -97,7 +97,7 @@ def test_field_classes_direct():
     bar = F.Sandbar(xc=10.0, yc=20.0, sigma_x=4.0, sigma_y=5.0, u_max=1.5)
     total = stream + bar
     assert isinstance(total, F.SumField)
-    fn = ca.Function("f", list(xs), list(total.velocity(*xs)))
+    fn = ca.Function("f", list(xs), list(total.velocity(*xs, 0.0)))
     for x, y in [(0.0, 0.0), (10.0, 20.0), (13.0, 31.0)]:
         u, v = (float(o) for o in fn(x, y))
         assert u == pytest.approx(parabolic_np(y, 50.0, 3.0) + sandbar_np(x, y, 10, 20, 4, 5, 1.5), rel=1e-13)
@@ -128,7 +128,7 @@ def _uniform_model():
 
 
 def test_uniform_current_has_zero_jacobian():
-    J = np.asarray(_uniform_model().current_jacobian(ca.DM([3.0, 4.0])))
+    J = np.asarray(_uniform_model().current_jacobian(ca.DM([3.0, 4.0]), 0.0))
     assert np.all(J == 0.0)
 
 
@@ -139,7 +139,7 @@ def test_linear_shear_current(u0, rate):
         u, v = _eval(model.current, x, y)
         assert u == pytest.approx(u0 + rate * y, abs=1e-14)
         assert v == 0.0
-    J = np.asarray(model.current_jacobian(ca.DM([1.0, 2.0])))
+    J = np.asarray(model.current_jacobian(ca.DM([1.0, 2.0]), 0.0))
     np.testing.assert_allclose(J, [[0.0, rate], [0.0, 0.0]], atol=1e-15)
 
 
@@ -186,7 +186,7 @@ def test_user_callable_current_without_banks(x, y):
     assert u == pytest.approx(math.sin(0.1 * x) * y, rel=1e-12, abs=1e-12)
     assert v == pytest.approx(math.cos(y) - 0.5 * x, rel=1e-12, abs=1e-12)
     # the dynamics use the same current: ground velocity = current + velocity through water
-    xdot = np.asarray(model.dynamics(ca.DM([x, y, 0.3, -0.2]), ca.DM([0.1, 0.2]))).ravel()
+    xdot = np.asarray(model.dynamics(ca.DM([x, y, 0.3, -0.2]), ca.DM([0.1, 0.2]), 0.0)).ravel()
     np.testing.assert_allclose(xdot, [u + 0.3, v - 0.2, 0.1, 0.2], rtol=1e-12, atol=1e-12)
 
 

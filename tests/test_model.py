@@ -60,9 +60,9 @@ def test_motorboat_dynamics(x, y, vx, vy, ax, ay):
     m = model("motorboat_bars")
     data = {"stream": {"width": 200.0, "u_max": 10.0, "sandbars": load_toml(SAILBOAT_TOML)["stream"]["sandbars"]}}
     U, V = thesis_current_np(data, x, y)
-    xdot = _np(m.dynamics(ca.DM([x, y, vx, vy]), ca.DM([ax, ay])))
+    xdot = _np(m.dynamics(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), 0.0))
     np.testing.assert_allclose(xdot, [U + vx, V + vy, ax, ay], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(_np(m.ground_velocity(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]))), xdot[:2],
+    np.testing.assert_allclose(_np(m.ground_velocity(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), 0.0)), xdot[:2],
                                rtol=0, atol=0)
 
 
@@ -75,7 +75,7 @@ def test_sailboat_dynamics_eq_a1(x, y, vx, vy, c0, c1):
     U, V = thesis_current_np(load_toml(SAILBOAT_TOML), x, y)
     push = W * math.cos(theta - beta)
     ref = [U + vx, V + vy, push * math.cos(theta), push * math.sin(theta) - drag]
-    np.testing.assert_allclose(_np(m.dynamics(ca.DM([x, y, vx, vy]), ca.DM([theta, drag]))), ref,
+    np.testing.assert_allclose(_np(m.dynamics(ca.DM([x, y, vx, vy]), ca.DM([theta, drag]), 0.0)), ref,
                                rtol=1e-12, atol=1e-12)
 
 
@@ -94,11 +94,11 @@ def test_first_order_vehicles():
     theta = math.radians(100.0)
     push = 10.0 * math.cos(theta - math.radians(130.0))
     ref = [parabolic_np(50.0, 200.0, 10.0) + push * math.cos(theta), push * math.sin(theta)]   # Eq. 3.7
-    np.testing.assert_allclose(_np(m.dynamics(ca.DM([30.0, 50.0]), ca.DM([theta]))), ref, rtol=1e-13)
+    np.testing.assert_allclose(_np(m.dynamics(ca.DM([30.0, 50.0]), ca.DM([theta]), 0.0)), ref, rtol=1e-13)
     sc = apf_ocp.Scenario(name="z", current=apf_ocp.Uniform(0.5, 0.0), vehicle=HeadingBoat(speed=2.0),
                           start=(0.0, 0.0), goal=(10.0, 10.0))
     m = apf_ocp.compile_model(sc)
-    np.testing.assert_allclose(_np(m.dynamics(ca.DM([1.0, 1.0]), ca.DM([math.pi / 3]))),
+    np.testing.assert_allclose(_np(m.dynamics(ca.DM([1.0, 1.0]), ca.DM([math.pi / 3]), 0.0)),
                                [0.5 + 2 * math.cos(math.pi / 3), 2 * math.sin(math.pi / 3)], rtol=1e-14)
 
 
@@ -117,7 +117,7 @@ def test_reference_integrators_agree():
     from scipy.integrate import solve_ivp
     m = model("sailboat")
     x0, u = np.array([95.3, 127.9, -2.3, 9.7]), np.array([math.radians(100.0), 0.5])
-    ref = solve_ivp(lambda t, x: _np(m.dynamics(x, u)), (0.0, 0.5), x0, method="DOP853",
+    ref = solve_ivp(lambda t, x: _np(m.dynamics(x, u, 0.0)), (0.0, 0.5), x0, method="DOP853",
                     rtol=1e-13, atol=1e-13).y[:, -1]
     np.testing.assert_allclose(integrate_tight(m, x0, u, 0.5), ref, rtol=0, atol=1e-10)
 
@@ -135,7 +135,7 @@ def test_rk4_step_matches_tight_integrator(name, dt, x, y, vx, vy, c0, c1):
     m = model(name)
     x0 = np.array([x, y, vx, vy])
     u = _controls(name, c0, c1)
-    got = _np(m.step(ca.DM(x0), ca.DM(u), dt))
+    got = _np(m.step(ca.DM(x0), ca.DM(u), dt, 0.0))
     ref = integrate_tight(m, x0, u, dt)
     assert np.max(np.abs(got[:2] - ref[:2])) <= PLANT_TOL[dt], (got - ref)
     assert np.max(np.abs(got[2:] - ref[2:])) <= PLANT_TOL[dt], (got - ref)
@@ -150,14 +150,14 @@ def test_rk4_step_matches_tight_integrator_on_thesis_sailboat_path(dt):
     U = np.c_[np.radians(r.controls["sail_angle_deg"]), r.controls["drag_y"]]
     worst = 0.0
     for k in range(0, len(U), 4):
-        got = _np(m.step(ca.DM(X[k]), ca.DM(U[k]), dt))
+        got = _np(m.step(ca.DM(X[k]), ca.DM(U[k]), dt, 0.0))
         worst = max(worst, float(np.max(np.abs(got[:2] - integrate_tight(m, X[k], U[k], dt)[:2]))))
     assert worst <= PLANT_TOL[dt]
 
 
 def test_step_of_zero_length_is_identity():
     x0 = np.array([10.0, 20.0, 1.0, -2.0])
-    np.testing.assert_array_equal(_np(model("sailboat").step(ca.DM(x0), ca.DM([1.0, 0.5]), 0.0)), x0)
+    np.testing.assert_array_equal(_np(model("sailboat").step(ca.DM(x0), ca.DM([1.0, 0.5]), 0.0, 0.0)), x0)
 
 
 @given(x=position, y=position, vx=water_velocity, vy=water_velocity, ax=accel, ay=accel,
@@ -207,7 +207,7 @@ def test_listing_b1_transcription_is_the_exact_solution():
 @given(x=position, y=position, vx=water_velocity, vy=water_velocity, ax=accel, ay=accel)
 def test_motorboat_step_matches_listing_b1_closed_form(dt, x, y, vx, vy, ax, ay):
     m = model("motorboat")   # parabolic stream, U_max = 5, h = 200, no sandbars
-    got = _np(m.step(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), dt))
+    got = _np(m.step(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), dt, 0.0))
     R, V = listing_b1_eom((x, y), (vx, vy), np.array([ax, ay]) * dt, 5.0, 200.0, dt)
     np.testing.assert_allclose(got[:2], R, rtol=0, atol=1e-8)
     np.testing.assert_allclose(got[2:], V, rtol=0, atol=1e-12)

@@ -109,8 +109,8 @@ def test_a_sail_angle_outside_its_range_is_the_same_sail_half_a_turn_round():
     u, _ = sc.vehicle.apply_limits([theta, 0.3], sc.wind)
     lo, hi = sc.vehicle.sail_bounds(sc.wind)
     assert lo <= u[0] <= hi
-    np.testing.assert_allclose(np.asarray(model.dynamics(x, u)).ravel(),
-                               np.asarray(model.dynamics(x, [theta, 0.3])).ravel(), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(model.dynamics(x, u, 0.0)).ravel(),
+                               np.asarray(model.dynamics(x, [theta, 0.3], 0.0)).ravel(), atol=1e-12)
 
 
 # ------------------------------------------------------------------ 2. solid banks

@@ -91,7 +91,7 @@ def test_trajectory_velocity_is_ground_velocity(case):
     model = apf_ocp.compile_model(sc)
     tr = r.trajectory
     for k in range(0, len(tr["t"]), 7):
-        c = np.asarray(model.current(ca.DM([tr["x"][k], tr["y"][k]]))).ravel()
+        c = np.asarray(model.current(ca.DM([tr["x"][k], tr["y"][k]]), 0.0)).ravel()
         assert tr["vx"][k] == pytest.approx(c[0] + tr["vx_water"][k], abs=1e-9)
         assert tr["vy"][k] == pytest.approx(c[1] + tr["vy_water"][k], abs=1e-9)
 

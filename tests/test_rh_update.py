@@ -118,7 +118,7 @@ def test_first_update_is_the_cold_solve_of_the_same_nlp():
     rh = SoundRH(sc)
     x0 = initial_state(sc)
     guess = rh.first_guess(x0)
-    u, dt, w, lam_w, lam_g, ok, viol, dual = rh.function(x0, guess, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    u, dt, w, lam_w, lam_g, ok, viol, dual = rh.function(x0, guess, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, 0.0)
     direct = rh.nlp.solve(rh.parameters(x0), guess)
     assert direct.success and int(ok) == 1
     np.testing.assert_allclose(np.asarray(w).ravel(), direct.w, rtol=0, atol=1e-9)
@@ -135,7 +135,7 @@ def test_warm_update_shifts_inside_the_function():
     x0 = initial_state(sc)
     first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
     x1 = first.states[sc.hybrid.applied] + np.array([0.01, -0.02, 0.001, 0.0])  # the measured state differs
-    out = rh.function(x1, first.w, first.lam_w, first.lam_g, 1)
+    out = rh.function(x1, first.w, first.lam_w, first.lam_g, 1, 0.0)
     ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, sc.hybrid.applied)
     ref = rh.nlp.solve(rh.parameters(x1), rh.nlp.with_initial_state(ws, x1), lws, lgs, warm=True)
     assert ref.success and int(out[5]) == 1
@@ -148,7 +148,7 @@ def test_update_flags_a_failed_solve():
     sc = motor("hybrid.max_iter=1")
     rh = SoundRH(sc)
     x0 = initial_state(sc)
-    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, 0.0)
     assert int(out[5]) == 0
     assert not rh.solver_stats(0)["success"]
     assert float(out[6]) > 1e-5 or float(out[7]) > 1e-3
@@ -158,7 +158,7 @@ def test_sailboat_update_returns_sail_angles_within_bounds():
     sc = apf_ocp.load_scenario(SAILBOAT_TOML)
     rh = SoundRH(sc)
     x0 = initial_state(sc)
-    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    out = rh.function(x0, rh.first_guess(x0), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, 0.0)
     assert int(out[5]) == 1
     u = np.asarray(out[0]).T
     lo, hi = sc.vehicle.control_bounds(sc.wind)
@@ -174,11 +174,11 @@ def test_thesis_update_rolls_out_its_own_guess():
     sc = motor("hybrid.formulation='thesis'", "hybrid.dt=0.1", "hybrid.horizon=1.5", "hybrid.current_knowledge='none'")
     rh = ThesisRH(sc)
     x0 = initial_state(sc)
-    out = rh.function(x0, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0)
+    out = rh.function(x0, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, 0.0)
     assert int(out[5]) == 1
     w = np.asarray(out[2]).ravel()
     states, controls, t_f = rh.nlp.unpack(w)
-    np.testing.assert_allclose(states[-1], rh.parameters(x0)[4:], atol=1e-6)  # ends at the APF's state
+    np.testing.assert_allclose(states[-1], rh.parameters(x0)[4:8], atol=1e-6)  # ends at the APF's state
     dt = np.asarray(out[1]).ravel()
     np.testing.assert_allclose(dt, t_f / rh.N)
     np.testing.assert_allclose(np.asarray(out[0]).T, controls[:sc.hybrid.applied] / dt[:, None], rtol=1e-12)

@@ -380,7 +380,7 @@ def test_expression_keys_without_a_profile_say_which_profile_to_set(sailboat_dat
                                                      r"set stream\.profile"):
         apf_ocp.scenario_from_dict(data)
     data["stream"] = {"width": 200.0, "u": "0.5", "v": "0", "profile": "expression"}
-    assert apf_ocp.scenario_from_dict(data).current.velocity(1.0, 2.0)[0] == 0.5
+    assert apf_ocp.scenario_from_dict(data).current.velocity(1.0, 2.0, 0.0)[0] == 0.5
 
 
 def test_an_unknown_key_with_control_characters_is_quoted(tmp_path):

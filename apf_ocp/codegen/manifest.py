@@ -111,6 +111,8 @@ def _plain(value):
 
 def _tree(obj):
     """A JSON-able description of a scenario part (dataclasses by their fields)."""
+    if callable(getattr(obj, "fingerprint", None)):  # gridded data: its grid and a digest of its values
+        return {"type": type(obj).__name__, **obj.fingerprint()}
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {"type": type(obj).__name__,
                 **{f.name: _tree(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name != "source"}}
@@ -130,8 +132,9 @@ def _tree(obj):
 def scenario_fingerprint(scenario) -> dict:
     """The resolved scenario as data, with the traced current and potential."""
     model = compile_model(scenario)
-    r = ca.SX.sym("r", 2)
-    return {"scenario": _tree(scenario), "current": str(model.current(r)), "phi": str(model.phi(r))}
+    r, t = ca.SX.sym("r", 2), ca.SX.sym("t")
+    current = "grid" if model.grids else str(model.current(r, t))  # a grid's values are in its digest
+    return {"scenario": _tree(scenario), "current": current, "phi": str(model.phi(r))}
 
 
 def export_hash(scenario, method: str, settings: CodegenSettings) -> str:

@@ -28,14 +28,14 @@ from ..simulate import Law, run_law
 from ..vehicles import Sailboat
 
 
-def apf_delta_v(model: Model, x, grad):
-    """Steps 1-3 above as SX expressions of the state ``x`` and the potential's
-    gradient ``grad`` at x: (dv, updated, saturated).  The one place the APF law
+def apf_delta_v(model: Model, x, grad, t=0.0):
+    """Steps 1-3 above as SX expressions of the state ``x`` at time ``t`` [s] and the
+    potential's gradient ``grad`` at x: (dv, updated, saturated).  The one place the APF law
     is written; the simulator's law and the differentiable rollout both use it."""
     sc = model.scenario
     apf = sc.apf
     r = x[:2]
-    believed_current = model.planner_current(r)
+    believed_current = model.planner_current(r, t)
     v = x[2:4] + believed_current
     dv = -apf.gain * grad - v
     nv, ng = ca.norm_2(v), ca.norm_2(grad)
@@ -76,7 +76,9 @@ def initial_memory() -> np.ndarray:
 def apf_law_function(model: Model, sail: "SailInversion | None" = None) -> ca.Function:
     """The whole APF step as one SX Function (the Python law and generated C call it):
 
-    ``apf_law(x, memory) -> (u, memory_next, flags, commanded_position)``
+    ``apf_law(x, memory, t) -> (u, memory_next, flags, commanded_position)``
+
+    (t [s] the absolute time, for the planner's current and the wind when they change in time)
 
     delta-v (:func:`apf_delta_v`), the stall and oscillation detection (each
     episode flagged once, when it starts), the escape perturbation when
@@ -87,15 +89,16 @@ def apf_law_function(model: Model, sail: "SailInversion | None" = None) -> ca.Fu
     apf = sc.apf
     x = ca.SX.sym("x", model.nx)
     mem = ca.SX.sym("memory", len(MEMORY))
+    t = ca.SX.sym("t")
     m = {name: mem[i] for i, name in enumerate(MEMORY)}
     grad = model.grad_phi(x[:2])
-    dv, updated, saturated = apf_delta_v(model, x, grad)
+    dv, updated, saturated = apf_delta_v(model, x, grad, t)
     accel_max = sc.vehicle.accel_limit
     limit = accel_max * apf.dt if apf.saturate and math.isfinite(accel_max) else math.inf
     window = apf.stall_window
     k = m["step"] + 1
     # stall: stall_window steps in a row slow and away from the goal
-    speed = ca.norm_2(x[2:4] + model.planner_current(x[:2]))
+    speed = ca.norm_2(x[2:4] + model.planner_current(x[:2], t))
     far = ca.norm_2(x[:2] - ca.DM(sc.goal)) > sc.mission.goal_tol
     slow = ca.if_else(ca.logic_and(speed < apf.stall_speed, far), m["slow_steps"] + 1, 0)
     stalled = slow >= window
@@ -122,13 +125,13 @@ def apf_law_function(model: Model, sail: "SailInversion | None" = None) -> ca.Fu
     if sail is None:
         u, solved, fallback = dv_applied / apf.dt, ca.SX(0), ca.SX(0)
     else:
-        u, ok = sail.function(x, dv_applied, apf.dt, sail_mem[:2], sail_mem[2])
+        u, ok = sail.function(x, dv_applied, apf.dt, sail_mem[:2], sail_mem[2], t)
         solved, fallback = ok, 1 - ok
         sail_mem = ca.vertcat(u, 1)
     memory_next = ca.vertcat(k, slow, r1, r2, r3, dv, 1, oscillating, escape_left, sail_mem)
     flags = ca.vertcat(updated, saturated, stall_started, oscillation_started, escape, solved, fallback)
-    return ca.Function("apf_law", [x, mem], [u, memory_next, flags, commanded],
-                       ["x", "memory"], ["u", "memory_next", "flags", "commanded_position"])
+    return ca.Function("apf_law", [x, mem, t], [u, memory_next, flags, commanded],
+                       ["x", "memory", "t"], ["u", "memory_next", "flags", "commanded_position"])
 
 
 class APFGuidance(Law):
@@ -161,7 +164,7 @@ class APFGuidance(Law):
         self.commanded_position = None
 
     def __call__(self, t, x):
-        u, memory, flags, commanded = self.function(x, self.memory)
+        u, memory, flags, commanded = self.function(x, self.memory, t)
         self.memory = np.asarray(memory).ravel()
         f = dict(zip(FLAGS, (bool(v) for v in np.asarray(flags).ravel())))
         c = self.counters
@@ -229,23 +232,23 @@ class SailInversion:
         target = ca.SX.sym("target", 2)
         dt = ca.SX.sym("dt")
         u0 = ca.SX.sym("u0", model.nu)
-        u_sym = ca.SX.sym("u", model.nu)
-        res_expr = dt * model.dynamics(x, u_sym)[2:4] - target
+        u_sym, t = ca.SX.sym("u", model.nu), ca.SX.sym("t")
+        res_expr = dt * model.dynamics(x, u_sym, t)[2:4] - target
         free = [0, 1] if self.use_drag else [0]
         jac_expr = ca.jacobian(res_expr, u_sym[free])
-        res_fn = ca.Function("res", [x, u_sym, target, dt], [res_expr, jac_expr])
+        res_fn = ca.Function("res", [x, u_sym, target, dt, t], [res_expr, jac_expr])
         u = u0
         for _ in range(self.ITERATIONS):
-            res, J = res_fn(x, u, target, dt)
+            res, J = res_fn(x, u, target, dt, t)
             JT = J.T
             step = -ca.solve(ca.mtimes(JT, J) + 1e-12 * ca.SX.eye(len(free)), ca.mtimes(JT, res))
             parts = [u[i] for i in range(model.nu)]
             for j, i in enumerate(free):
                 parts[i] = ca.fmin(ca.fmax(u[i] + step[j], self.lo[i]), self.hi[i])
             u = ca.vertcat(*parts)
-        res, _ = res_fn(x, u, target, dt)
-        return ca.Function("sail_gauss_newton", [x, target, dt, u0], [u, ca.norm_2(res)],
-                           ["x", "target", "dt", "u0"], ["u", "residual"])
+        res, _ = res_fn(x, u, target, dt, t)
+        return ca.Function("sail_gauss_newton", [x, target, dt, u0, t], [u, ca.norm_2(res)],
+                           ["x", "target", "dt", "u0", "t"], ["u", "residual"])
 
     def _starts(self, v_new, target, dt, previous, has_previous):
         """The STARTS starts, each (u, valid): an invalid one is never chosen."""
@@ -282,12 +285,13 @@ class SailInversion:
     def _solve_function(self, model) -> ca.Function:
         x, dv, dt = ca.SX.sym("x", model.nx), ca.SX.sym("dv", 2), ca.SX.sym("dt")
         previous, has_previous = ca.SX.sym("previous", model.nu), ca.SX.sym("has_previous")
+        t = ca.SX.sym("t")
         v_new = x[2:4] + dv
         target = v_new if self.mode == "thesis" else dv
         starts, fallback = self._starts(v_new, target, dt, previous, has_previous)
         lo, hi = ca.DM(self.lo), ca.DM(self.hi)
         U0 = ca.horzcat(*[ca.fmin(ca.fmax(u, lo), hi) for u, _ in starts])
-        U, R = self.newton.map(self.STARTS)(x, target, dt, U0)
+        U, R = self.newton.map(self.STARTS)(x, target, dt, U0, t)
         valid = [v for _, v in starts]
         tol = self.TOL * (1.0 + ca.norm_2(target))
         solved = [ca.logic_and(v, R[i] < tol) for i, v in enumerate(valid)]
@@ -305,15 +309,15 @@ class SailInversion:
                 better = ca.logic_and(valid[i], R[i] < best)
                 closest, best = ca.if_else(better, U[:, i], closest), ca.if_else(better, R[i], best)
         u = ca.if_else(any_solved, first, closest)
-        return ca.Function("sail_solve", [x, dv, dt, previous, has_previous], [u, any_solved],
-                           ["x", "dv", "dt", "previous", "has_previous"], ["u", "solved"])
+        return ca.Function("sail_solve", [x, dv, dt, previous, has_previous, t], [u, any_solved],
+                           ["x", "dv", "dt", "previous", "has_previous", "t"], ["u", "solved"])
 
-    def solve(self, x, dv, dt):
+    def solve(self, x, dv, dt, t=0.0):
         """(u, solved, iterations) for the commanded delta-v ``dv`` from state ``x``
         (the previous solution, kept here, is one of the starts)."""
         has = self.previous is not None
         previous = self.previous if has else np.zeros(2)
-        u, solved = self.function(x, dv, dt, previous, float(has))
+        u, solved = self.function(x, dv, dt, previous, float(has), t)
         u = np.asarray(u).ravel()
         self.previous = u
         return u, bool(int(solved)), self.STARTS * self.ITERATIONS

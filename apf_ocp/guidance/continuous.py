@@ -43,21 +43,27 @@ def control_model(scenario) -> Model:
 
 
 def continuous_control_function(model: Model, kd: float, accel_max: float = math.inf) -> ca.Function:
-    """x -> (a, phi_v): the thrust of Eq. 3.13 with current compensation, and the
-    velocity potential of Eq. 3.11 (as the law believes it)."""
-    x = ca.SX.sym("x", model.nx)
+    """(x, t) -> (a, phi_v): the thrust of Eq. 3.13 with current compensation, and the
+    velocity potential of Eq. 3.11 (as the law believes it).
+
+    The ground acceleration is the thrust plus the current's rate of change along
+    the path, dU/dt = J_U r' + dU/dt|_r (the last term when the current changes in
+    time), so the thrust that realises Eq. 3.13's r'' is r'' - J_U r' - dU/dt|_r."""
+    x, t = ca.SX.sym("x", model.nx), ca.SX.sym("t")
     r = x[:2]
-    rdot = x[2:4] + model.planner_current(r)
+    rdot = x[2:4] + model.planner_current(r, t)
     grad = model.grad_phi(r)
     H = model.hess_phi(r)
     rddot = -ca.mtimes(H, rdot) - kd * (grad + rdot)  # Eq. 3.13
-    J = ca.jacobian(model.planner_current(r), r)
+    J = ca.jacobian(model.planner_current(r, t), r)
     a = rddot - ca.mtimes(J, rdot)
+    if not model.steady:
+        a = a - model.planner_current_rate(r, t)
     if math.isfinite(accel_max):
         na = ca.norm_2(a)
         a = ca.if_else(na > accel_max, a * accel_max / ca.fmax(na, 1e-300), a)
     e = -grad - rdot
-    return ca.Function("continuous_control", [x], [a, 0.5 * ca.dot(e, e)], ["x"], ["accel", "phi_v"])
+    return ca.Function("continuous_control", [x, t], [a, 0.5 * ca.dot(e, e)], ["x", "t"], ["accel", "phi_v"])
 
 
 class ContinuousGuidance(Law):
@@ -78,7 +84,7 @@ class ContinuousGuidance(Law):
         self.limit = limit
 
     def __call__(self, t, x):
-        a, phi_v = self.fn(x)
+        a, phi_v = self.fn(x, t)
         a = np.asarray(a).ravel()
         self.phi_v.append(float(phi_v))
         self.counters["steps"] += 1

@@ -4,11 +4,10 @@ APF-shaped cost-to-go, and the APF as fallback, as one control law.
 Every ``hybrid.step`` (delta) seconds the law replans:
 
 1. one call of the RH update, a single CasADi Function (:class:`RHUpdate`):
-   from the measured state it forms the NLP's parameters, shifts the previous
-   plan's primal values and both multipliers by delta (the first time, and after
-   a failure, it starts from the APF's rollout, formed inside too), solves the NLP (built once with
-   :class:`~apf_ocp.transcription.MultipleShooting`), returns the first delta
-   seconds of control and a success flag from its own KKT check;
+   from the measured state and time it forms the NLP's parameters, shifts the previous plan's primal
+   values and both multipliers by delta (the first time, and after a failure, it starts from the APF's
+   rollout, formed inside too), solves the NLP (built once with :class:`~apf_ocp.transcription.MultipleShooting`),
+   returns the first delta seconds of control and a success flag from its own KKT check;
 2. those controls are what the law returns while the plan lasts;
 3. if the update failed, ran out of iterations or of its time budget, the APF
    law steers until the next replan (``counters['fallback_steps']``).
@@ -73,7 +72,7 @@ def solver_options(hyb) -> dict:
     return {"fatrop": {"mu_init": 1e-3}}
 
 
-def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
+def desired_velocity(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
     """v_des(r, r'): the APF direction at a speed the vehicle can brake from (SX).
 
     a_brake is the vehicle's best deceleration along the goal direction e, net of
@@ -84,7 +83,7 @@ def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
     ng = ca.sqrt(ca.sumsqr(grad) + 1e-12)
     d = ca.sqrt(ca.sumsqr(r - goal) + 1e-4)
     e = (goal - r) / ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
-    q = ca.mtimes(ca.jacobian(model.planner_current(r), r), rdot)
+    q = ca.mtimes(ca.jacobian(model.planner_current(r, t), r), rdot)
     q_perp = q - ca.dot(q, e) * e
     a = scenario.vehicle.braking_accel(e, relaxation)
     a_eff = ca.fmax(ca.sqrt(ca.fmax(a ** 2 - ca.sumsqr(q_perp), 0) + 1e-12) - ca.dot(q, e), 0.25 * a)
@@ -95,9 +94,10 @@ def desired_velocity(scenario, model, r, rdot, goal, relaxation=None):
 class RHUpdate:
     """One receding-horizon update as one CasADi Function, ``self.function``:
 
-    ``(x, w, lam_w, lam_g, warm) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
+    ``(x, w, lam_w, lam_g, warm, t) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
 
-    x the measured state; w, lam_w, lam_g the previous plan and its multipliers
+    x the measured state at time t [s] (the plan sees the fields at the future
+    times of its horizon, t + k h/N); w, lam_w, lam_g the previous plan and its multipliers
     (shifted inside when ``warm`` = 1; when 0 the update starts from its own
     first guess, the APF's rollout, and ignores them); u (nu x applied)
     the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
@@ -106,10 +106,10 @@ class RHUpdate:
     code-generated with solvers that support it.
     """
 
-    def parameters(self, x):  # pragma: no cover - interface
+    def parameters(self, x, t=0.0):  # pragma: no cover - interface
         raise NotImplementedError
 
-    def first_guess(self, x) -> np.ndarray:  # pragma: no cover - interface
+    def first_guess(self, x, t=0.0) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
 
     def solver_stats(self, warm: int) -> dict:
@@ -119,8 +119,8 @@ class RHUpdate:
         except RuntimeError:  # not evaluated yet
             return {}
 
-    def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, warm_solve, cold_solve):
-        """Wrap cold and warm solves (each (x, w, lam_w, lam_g) -> outputs) in one switch Function."""
+    def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm_solve, cold_solve):
+        """Wrap cold and warm solves (each (x, w, lam_w, lam_g, t) -> outputs) in one switch Function."""
         kkt = self.nlp.kkt_function()
         branches = []
         for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
@@ -130,16 +130,17 @@ class RHUpdate:
             finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
             ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
             u, dt = applied_u(w), applied_dt(w)
-            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in],
+            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t],
                                         [u, dt, w, lw, lg, ok, viol, dual]))
         self.branches = branches  # their stats() hold the last solve's (iterations, status)
         switch = ca.Function.conditional("rh_switch", [branches[0]], branches[1])
         xs, ws = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.nlp.nw)
         lws, lgs, warm = ca.MX.sym("lam_w", self.nlp.nw), ca.MX.sym("lam_g", self.nlp.ng), ca.MX.sym("warm")
-        outs = switch(warm, xs, ws, lws, lgs)
+        ts = ca.MX.sym("t")
+        outs = switch(warm, xs, ws, lws, lgs, ts)
         names = ["u", "dt", "w_opt", "lam_w_opt", "lam_g_opt", "ok", "primal_violation", "dual_residual"]
-        return ca.Function("rh_update", [xs, ws, lws, lgs, warm], outs,
-                           ["x", "w", "lam_w", "lam_g", "warm"], names)
+        return ca.Function("rh_update", [xs, ws, lws, lgs, warm, ts], outs,
+                           ["x", "w", "lam_w", "lam_g", "warm", "t"], names)
 
 
 class SoundRH(RHUpdate):
@@ -153,17 +154,18 @@ class SoundRH(RHUpdate):
         vehicle = scenario.vehicle
         if not vehicle.has_velocity_state:
             raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
-        self.relaxation = vehicle.relaxation(scenario.wind)
-        if isinstance(vehicle, Sailboat) and self.relaxation is None:
+        self.relaxation = vehicle.relaxation(scenario.wind)  # None in a varying wind: plan the sail itself
+        self.braking = vehicle.relaxation(scenario.wind.steady()) if scenario.wind is not None else None
+        if isinstance(vehicle, Sailboat) and self.braking is None:
             raise ScenarioError("the hybrid plans the sailboat over its whole push circle: it needs wind and "
                                 "vehicle.sail_half_range_deg = 90", "vehicle.sail_half_range_deg", scenario.source)
         self.nx = nx = len(vehicle.states)
-        x, planner = ca.SX.sym("x", nx), self.planner
+        x, planner, t = ca.SX.sym("x", nx), self.planner, ca.SX.sym("t")
         if self.relaxation is not None:  # plan over the convexified sail set, map back
             nu = len(self.relaxation.controls)
             w = ca.SX.sym("w", nu)
-            cur = planner.planner_current(x[:2])
-            dyn = ca.Function("relaxed", [x, w], [self.relaxation.dynamics(x, w, (cur[0], cur[1]))])
+            cur = planner.planner_current(x[:2], t)
+            dyn = ca.Function("relaxed", [x, w, t], [self.relaxation.dynamics(x, w, (cur[0], cur[1]))])
             lbu, ubu, path = self.relaxation.lbu, self.relaxation.ubu, self.relaxation.path
         else:
             nu = len(vehicle.controls)
@@ -172,10 +174,10 @@ class SoundRH(RHUpdate):
             path = vehicle.path_constraints
         step = step_function(dyn, 2, "rh_step")
 
-        def cost_to_go(xN, p):
-            r, g = xN[:2], p[nx:nx + 2]
-            v = xN[2:4] + planner.planner_current(r)
-            v_des = desired_velocity(scenario, planner, r, v, g, self.relaxation)
+        def cost_to_go(xN, p):  # at the horizon's end, t0 + h (t0 the last parameter)
+            r, g, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
+            v = xN[2:4] + planner.planner_current(r, tN)
+            v_des = desired_velocity(scenario, planner, r, v, g, self.braking, tN)
             return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
 
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
@@ -196,27 +198,27 @@ class SoundRH(RHUpdate):
         self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
 
-    def parameters(self, x):
-        """p = [x, goal at rest] (NumPy; the update Function forms the same inside)."""
-        return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2)])
+    def parameters(self, x, t=0.0):
+        """p = [x, goal at rest, t] (NumPy; the update Function forms the same inside)."""
+        return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2), [t]])
 
-    def first_guess(self, x) -> np.ndarray:
+    def first_guess(self, x, t=0.0) -> np.ndarray:
         """The APF's rollout in the planner's model over the horizon (the cold
         branch of the update forms the same inside)."""
-        return np.asarray(self.guess(x)).ravel()
+        return np.asarray(self.guess(x, t)).ravel()
 
     def _build_function(self) -> ca.Function:
         nlp, hyb, nx = self.nlp, self.scenario.hybrid, self.nx
         n = hyb.applied
-        x, w_in = ca.MX.sym("x", nx), ca.MX.sym("w", nlp.nw)
+        x, w_in, t = ca.MX.sym("x", nx), ca.MX.sym("w", nlp.nw), ca.MX.sym("t")
         lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
         goal = ca.DM(list(self.scenario.goal) + [0.0] * (nx - 2))
-        p = ca.vertcat(x, goal)
+        p = ca.vertcat(x, goal, t)
         bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
         w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n)
 
         def cold():  # from the APF's rollout: the update needs no guess from outside
-            return nlp.solver(x0=self.guess(x), **bounds)
+            return nlp.solver(x0=self.guess(x, t), **bounds)
 
         def warm():
             return nlp.warm_solver()(x0=nlp.with_initial_state(w_shift, x), lam_x0=lw_shift, lam_g0=lg_shift,
@@ -231,7 +233,7 @@ class SoundRH(RHUpdate):
         def applied_dt(w):
             return ca.DM.ones(n) * hyb.dt
 
-        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, warm, cold)
+        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm, cold)
 
 
 class ThesisRH(RHUpdate):
@@ -247,8 +249,8 @@ class ThesisRH(RHUpdate):
             raise ScenarioError('the "thesis" formulation is Listing B.8\'s motorboat', "hybrid.formulation",
                                 scenario.source)
         stream = parabolic_part(scenario.current)
-        if stream is None:
-            raise ScenarioError('the "thesis" formulation (Listing B.8) needs a parabolic stream',
+        if stream is None or not compile_model(scenario, knowledge_scale=hyb.knowledge_scale).steady:
+            raise ScenarioError('the "thesis" formulation (Listing B.8) needs a steady parabolic stream',
                                 "hybrid.formulation", scenario.source)
         self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
         self.nx = 4
@@ -274,22 +276,22 @@ class ThesisRH(RHUpdate):
             dv = -sc.apf.gain * self.apf_planner.grad_phi(xk[:2]) - xk[2:4]
             n = ca.norm_2(dv)
             dv = ca.if_else(n > hyb.thesis_dv_max, dv * hyb.thesis_dv_max / n, dv)
-            xs.append(self.apf_planner.planner_step(xk, dv / sc.apf.dt, sc.apf.dt))
+            xs.append(self.apf_planner.planner_step(xk, dv / sc.apf.dt, sc.apf.dt, 0.0))  # a steady stream
         return ca.Function("listing_b8_apf", [x0], [ca.horzcat(*xs)], ["x"], ["states"])
 
-    def parameters(self, x):
-        return np.concatenate([x, np.asarray(self.rollout(x))[:, -1]])
+    def parameters(self, x, t=0.0):
+        return np.concatenate([x, np.asarray(self.rollout(x))[:, -1], [t]])
 
-    def first_guess(self, x) -> np.ndarray:
+    def first_guess(self, x, t=0.0) -> np.ndarray:
         return np.zeros(self.nlp.nw)  # the update rolls out its own guess
 
     def _build_function(self) -> ca.Function:
         nlp, hyb = self.nlp, self.scenario.hybrid
         n = hyb.applied
-        x, w_in = ca.MX.sym("x", 4), ca.MX.sym("w", nlp.nw)
+        x, w_in, t = ca.MX.sym("x", 4), ca.MX.sym("w", nlp.nw), ca.MX.sym("t")
         lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
         roll = self.rollout(x)
-        p = ca.vertcat(x, roll[:, -1])
+        p = ca.vertcat(x, roll[:, -1], t)
         w0 = []  # the rollout as the guess: its states, its delta-v per step, T = N apf.dt
         T = self.N * self.scenario.apf.dt
         for k in range(self.N + 1):
@@ -309,7 +311,7 @@ class ThesisRH(RHUpdate):
         def applied_dt(w):
             return ca.DM.ones(n) * (w[nlp.x_slice(0).stop] / self.N)
 
-        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, cold, cold)
+        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, cold, cold)
 
 
 class HybridGuidance(Law):
@@ -343,7 +345,7 @@ class HybridGuidance(Law):
         self._previous = None  # (w, lam_w, lam_g) of the last successful plan
         self._plan = []        # controls still to apply: (u, hold), or None for an APF step
 
-    def update(self, x):
+    def update(self, t, x):
         """Replan from state x: one call of the RH update Function (plus, when
         there is no previous plan, the APF guess); the plan's controls, or APF
         steps lasting one hybrid step when the update failed."""
@@ -354,7 +356,7 @@ class HybridGuidance(Law):
         else:
             args, warm = self._previous, 1
         try:
-            u, dt, w, lam_w, lam_g, ok, _, _ = rh.function(x, *args, warm)
+            u, dt, w, lam_w, lam_g, ok, _, _ = rh.function(x, *args, warm, t)
             ok = bool(int(ok))
         except RuntimeError:
             ok = False
@@ -376,14 +378,12 @@ class HybridGuidance(Law):
 
     def warnings(self):
         c = self.counters
-        if c["fallback_steps"]:
-            return [f"the RH update failed or ran over its budget {c['fallback_steps']} of {c['updates']} times; "
-                    "the APF steered instead"]
-        return []
+        return [f"the RH update failed or ran over its budget {c['fallback_steps']} of {c['updates']} times; the APF "
+                "steered instead"] if c["fallback_steps"] else []
 
     def __call__(self, t, x):
         if not self._plan:
-            self._plan = self.update(x)
+            self._plan = self.update(t, x)
         item = self._plan.pop(0)
         if item is None:  # APF fallback, on the measured state
             self.hold = self.apf.hold

@@ -31,22 +31,24 @@ static double now(void) {
     return (double) ts.tv_sec + 1e-9 * (double) ts.tv_nsec;
 }
 
-static void plant_step(const double* x, const double* u, double dt, double* x_next) {
+/* The plant's Functions take the absolute time t [s] last (the fields may change in time). */
+static void plant_step(const double* x, const double* u, double dt, double t, double* x_next) {
+    const double* in[4]; double* out[1];
+    in[0] = x; in[1] = u; in[2] = &dt; in[3] = &t; out[0] = x_next;
+    @NAME@_call(&plant.scratch, &plant.fns[1], in, 4, out, 1);
+}
+
+static void plant_step_path(const double* x, const double* u, double dt, double t, double* x_next,
+                            double* positions) {
+    const double* in[4]; double* out[2];
+    in[0] = x; in[1] = u; in[2] = &dt; in[3] = &t; out[0] = x_next; out[1] = positions;
+    @NAME@_call(&plant.scratch, &plant.fns[0], in, 4, out, 2);
+}
+
+static double ground_speed(const double* x, const double* u, double t, double* v) {
     const double* in[3]; double* out[1];
-    in[0] = x; in[1] = u; in[2] = &dt; out[0] = x_next;
-    @NAME@_call(&plant.scratch, &plant.fns[1], in, 3, out, 1);
-}
-
-static void plant_step_path(const double* x, const double* u, double dt, double* x_next, double* positions) {
-    const double* in[3]; double* out[2];
-    in[0] = x; in[1] = u; in[2] = &dt; out[0] = x_next; out[1] = positions;
-    @NAME@_call(&plant.scratch, &plant.fns[0], in, 3, out, 2);
-}
-
-static double ground_speed(const double* x, const double* u, double* v) {
-    const double* in[2]; double* out[1];
-    in[0] = x; in[1] = u; out[0] = v;
-    @NAME@_call(&plant.scratch, &plant.fns[2], in, 2, out, 1);
+    in[0] = x; in[1] = u; in[2] = &t; out[0] = v;
+    @NAME@_call(&plant.scratch, &plant.fns[2], in, 3, out, 1);
     return sqrt(v[0] * v[0] + v[1] * v[1]);
 }
 
@@ -124,14 +126,14 @@ static contact_t first_contact(const double* P, int line, double line_y) {
 }
 
 /* h in [lo, hi] with f(step(x0, u, h)) = 0, f = y - target: safeguarded secant (contact.py: root_in_step) */
-static double root_in_step(const double* x0, const double* u, double lo, double hi, double target,
+static double root_in_step(const double* x0, const double* u, double t, double lo, double hi, double target,
                            double f_lo, double f_hi, double* xh) {
     double h = hi, fh;
     int k;
     for (k = 0; k < 60; ++k) {
         h = hi - f_hi * (hi - lo) / (f_hi - f_lo);
         if (!(lo < h && h < hi)) h = 0.5 * (lo + hi);
-        plant_step(x0, u, h, xh);
+        plant_step(x0, u, h, t, xh);
         fh = xh[1] - target;
         if (fabs(fh) < 1e-12 || hi - lo < 1e-14) break;
         if (fh * f_lo < 0) { hi = h; f_hi = fh; } else { lo = h; f_lo = fh; }
@@ -226,8 +228,8 @@ int main(int argc, char** argv) {
             if (ratio > max_ratio) max_ratio = ratio;
             limited += ratio > 1.0 + @UNAME@_LIMIT_TOL;
         }
-        plant_step_path(x, u, dt, x_next, P);
-        speed = ground_speed(x_next, u, v);
+        plant_step_path(x, u, dt, t, x_next, P);
+        speed = ground_speed(x_next, u, t + dt, v);
         for (i = 0; i < NX; ++i) if (!isfinite(x_next[i])) speed = NAN;
         if (!(speed <= @UNAME@_MAX_SPEED)) {
             ended = "diverged";
@@ -240,18 +242,18 @@ int main(int argc, char** argv) {
             double h = (c.segment + c.fraction) * dt / S;
             if (c.kind == 1) {
                 double lo = c.segment * dt / S, hi = (c.segment + 1) * dt / S, xlo[NX], xhi[NX], flo, fhi;
-                if (lo > 0) plant_step(x, u, lo, xlo); else memcpy(xlo, x, sizeof(x));
-                plant_step(x, u, hi, xhi);
+                if (lo > 0) plant_step(x, u, lo, t, xlo); else memcpy(xlo, x, sizeof(x));
+                plant_step(x, u, hi, t, xhi);
                 flo = xlo[1] - c.bank_y; fhi = xhi[1] - c.bank_y;
-                if (flo * fhi < 0) h = root_in_step(x, u, lo, hi, c.bank_y, flo, fhi, xh);
-                else if (h > 0) plant_step(x, u, h, xh);
+                if (flo * fhi < 0) h = root_in_step(x, u, t, lo, hi, c.bank_y, flo, fhi, xh);
+                else if (h > 0) plant_step(x, u, h, t, xh);
                 else memcpy(xh, x, sizeof(x));
                 xh[1] = c.bank_y;
                 ended = "hit_bank";
                 snprintf(detail, sizeof detail, "hit the %s bank (y = %g m) at x = %.2f m, t = %.3f s",
                          c.bank_y == 0.0 ? "near" : "far", c.bank_y, xh[0], t + h);
             } else {
-                if (h > 0) plant_step(x, u, h, xh); else memcpy(xh, x, sizeof(x));
+                if (h > 0) plant_step(x, u, h, t, xh); else memcpy(xh, x, sizeof(x));
                 ended = "collision";
                 snprintf(detail, sizeof detail, "hit island %d at (%.2f, %.2f) m, t = %.3f s", c.island, xh[0], xh[1], t + h);
             }
@@ -273,7 +275,7 @@ int main(int argc, char** argv) {
             if (sign * (x[1] - goal_y) >= -@UNAME@_FINISH_TOL) {
                 double f0 = x_prev[1] - goal_y, f1 = x[1] - goal_y;
                 if (f0 * f1 < 0) {  /* end on the line: t_f does not depend on dt */
-                    double h = root_in_step(x_prev, u, 0.0, t - t_prev, goal_y, f0, f1, xh);
+                    double h = root_in_step(x_prev, u, t_prev, 0.0, t - t_prev, goal_y, f0, f1, xh);
                     memcpy(x, xh, sizeof(x));
                     x[1] = goal_y;
                     t = t_prev + h;
@@ -286,7 +288,7 @@ int main(int argc, char** argv) {
         if (traj) { traj[3 * n_traj] = t; traj[3 * n_traj + 1] = x[0]; traj[3 * n_traj + 2] = x[1]; n_traj++; }
         if (@UNAME@_FINISH_GOAL || @UNAME@_STOPS_AT_GOAL) {
             double dx = x[0] - @NAME@_GOAL[0], dy = x[1] - @NAME@_GOAL[1];
-            if (sqrt(dx * dx + dy * dy) <= @UNAME@_GOAL_TOL && ground_speed(x, u, v) <= @UNAME@_SPEED_TOL) {
+            if (sqrt(dx * dx + dy * dy) <= @UNAME@_GOAL_TOL && ground_speed(x, u, t, v) <= @UNAME@_SPEED_TOL) {
                 ended = "goal";
                 break;
             }
@@ -295,7 +297,7 @@ int main(int argc, char** argv) {
     {
         double dx = x[0] - @NAME@_GOAL[0], dy = x[1] - @NAME@_GOAL[1], vel[2], fs, pe;
         const char* st;
-        ground_speed(x, u, vel);
+        ground_speed(x, u, t, vel);
         fs = sqrt((vel[0] - @NAME@_GOAL_VELOCITY[0]) * (vel[0] - @NAME@_GOAL_VELOCITY[0])
                   + (vel[1] - @NAME@_GOAL_VELOCITY[1]) * (vel[1] - @NAME@_GOAL_VELOCITY[1]));
         pe = sqrt(dx * dx + dy * dy);

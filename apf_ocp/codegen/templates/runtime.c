@@ -63,7 +63,7 @@ static void @NAME@_update(@NAME@_workspace* ws, const double* state);
 #if @UNAME@_METHOD == METHOD_HYBRID
     /* a dry run of the RH update, so the solver sets up its own memory here and not in the first step */
     @NAME@_reset(ws, @NAME@_X0);
-    @NAME@_update(ws, @NAME@_X0);
+    @NAME@_update(ws, 0.0, @NAME@_X0);
 #endif
     @NAME@_reset(ws, @NAME@_X0);  /* the OCP solves its plan from the scenario's start */
     return ws;
@@ -85,14 +85,14 @@ const @NAME@_info* @NAME@_get_info(const @NAME@_workspace* ws) { return &ws->inf
 
 #if @UNAME@_METHOD == METHOD_APF || @UNAME@_METHOD == METHOD_HYBRID
 /* One call of the APF law (guidance/apf.py: apf_law_function); flags as its FLAGS. */
-static int @NAME@_apf_step(@NAME@_workspace* ws, int fn, const double* state, double* control_out) {
+static int @NAME@_apf_step(@NAME@_workspace* ws, int fn, double t, const double* state, double* control_out) {
     double flags[@UNAME@_APF_NFLAGS], commanded[2];
-    const double* in[2];
+    const double* in[3];
     double* out[4];
     int i, rc;
-    in[0] = state; in[1] = ws->apf_memory;
+    in[0] = state; in[1] = ws->apf_memory; in[2] = &t;
     out[0] = control_out; out[1] = ws->apf_memory_next; out[2] = flags; out[3] = commanded;
-    rc = @NAME@_call(&ws->scratch, &ws->fns[fn], in, 2, out, 4);
+    rc = @NAME@_call(&ws->scratch, &ws->fns[fn], in, 3, out, 4);
     if (rc) return @UNAME@_EVAL_ERROR;
     for (i = 0; i < @UNAME@_APF_NMEM; ++i) ws->apf_memory[i] = ws->apf_memory_next[i];
     ws->info.threshold_holds += flags[0] == 0;
@@ -142,16 +142,16 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 
 #if @UNAME@_METHOD == METHOD_HYBRID
 /* One RH update (guidance/hybrid.py: HybridGuidance.update): warm from the previous plan when there is one. */
-static void @NAME@_update(@NAME@_workspace* ws, const double* state) {
+static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     double warm = ws->has_previous ? 1.0 : 0.0, ok = 0, viol = 0, dual = 0, elapsed;
-    const double* in[5];
+    const double* in[6];
     double* out[8];
     double t0 = @NAME@_now();
     int rc;
-    in[0] = state; in[1] = ws->w; in[2] = ws->lam_w; in[3] = ws->lam_g; in[4] = &warm;
+    in[0] = state; in[1] = ws->w; in[2] = ws->lam_w; in[3] = ws->lam_g; in[4] = &warm; in[5] = &t;
     out[0] = ws->plan_u; out[1] = ws->plan_dt; out[2] = ws->w_next; out[3] = ws->lam_w_next;
     out[4] = ws->lam_g_next; out[5] = &ok; out[6] = &viol; out[7] = &dual;
-    rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 5, out, 8);
+    rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8);
     elapsed = @NAME@_now() - t0;
     ws->info.replanned = 1;
     ws->info.last_update_s = elapsed;
@@ -180,30 +180,29 @@ static void @NAME@_update(@NAME@_workspace* ws, const double* state) {
 #endif
 
 int @NAME@_step(@NAME@_workspace* ws, double t, const double* state, double* control_out) {
-    (void) t;
     ws->info.steps++;
     ws->info.replanned = 0;
 #if @UNAME@_METHOD == METHOD_APF
-    return @NAME@_apf_step(ws, 0, state, control_out);
+    return @NAME@_apf_step(ws, 0, t, state, control_out);
 #elif @UNAME@_METHOD == METHOD_CONTINUOUS
     {
         double phi_v, norm;
-        const double* in[1];
+        const double* in[2];
         double* out[2];
-        in[0] = state; out[0] = control_out; out[1] = &phi_v;
-        if (@NAME@_call(&ws->scratch, &ws->fns[0], in, 1, out, 2)) return @UNAME@_EVAL_ERROR;
+        in[0] = state; in[1] = &t; out[0] = control_out; out[1] = &phi_v;
+        if (@NAME@_call(&ws->scratch, &ws->fns[0], in, 2, out, 2)) return @UNAME@_EVAL_ERROR;
         norm = sqrt(control_out[0] * control_out[0] + control_out[1] * control_out[1]);
         if (@UNAME@_ACCEL_LIMIT > 0 && norm >= @UNAME@_ACCEL_LIMIT * (1 - 1e-12)) ws->info.saturated++;
         ws->hold = @UNAME@_HOLD;
         return @UNAME@_OK;
     }
 #elif @UNAME@_METHOD == METHOD_HYBRID
-    if (ws->plan_left == 0 && ws->fallback_left == 0) @NAME@_update(ws, state);
+    if (ws->plan_left == 0 && ws->fallback_left == 0) @NAME@_update(ws, t, state);
     if (ws->fallback_left > 0) {
         int rc;
         ws->fallback_left--;
         ws->info.fallback_steps++;
-        rc = @NAME@_apf_step(ws, 1, state, control_out);
+        rc = @NAME@_apf_step(ws, 1, t, state, control_out);
         return rc ? rc : @UNAME@_FALLBACK;
     }
     {
