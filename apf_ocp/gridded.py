@@ -144,8 +144,11 @@ class GridField(Field):
             point = ca.MX.sym("point", len(grid))
             parts = ca.MX.zeros(0, 1)
             if nonzero and self.method == "bspline":
-                coeffs = np.stack([spline_coefficients(grid, values[i]) for i in nonzero])  # (m, nx, ny[, nt])
-                knots = [list(not_a_knot(axis)) for axis in grid]
+                # padded past the border with the end cubics, so the field and its derivatives go on smoothly
+                # where an RK4 stage or a line search steps just over it (a bank on the grid's edge)
+                padded = [pad_axis(axis) for axis in grid]
+                coeffs = np.stack([spline_coefficients(padded, pad_values(values[i])) for i in nonzero])
+                knots = [list(not_a_knot(axis)) for axis in padded]
                 parts = ca.bspline(point, ca.DM(coeffs.ravel(order="F")), knots, [DEGREE] * len(grid),
                                    len(nonzero), {})
             elif nonzero:
@@ -175,6 +178,43 @@ class GridField(Field):
             digest.update(np.ascontiguousarray(a, float).tobytes())
         return {"grid": self.describe_extent(), "shape": list(self.u.shape), "method": self.method,
                 "outside": self.outside, "sha256": digest.hexdigest()}
+
+
+#: grid points added past each end of every axis, extrapolated by the end cubic
+PAD = 3
+
+
+def pad_axis(axis, pad: int = PAD) -> np.ndarray:
+    """The axis continued by ``pad`` points at each end, at the end spacing."""
+    a = np.asarray(axis, float)
+    lo, hi = a[0] - (a[1] - a[0]) * np.arange(pad, 0, -1), a[-1] + (a[-1] - a[-2]) * np.arange(1, pad + 1)
+    return np.concatenate([lo, a, hi])
+
+
+def _extrapolate(points, values, at):
+    """The cubic through (points, values) (4 of them, along axis 0) at ``at`` (Lagrange)."""
+    out = 0.0
+    for i in range(4):
+        weight = np.prod([(at - points[j]) / (points[i] - points[j]) for j in range(4) if j != i])
+        out = out + weight * values[i]
+    return out
+
+
+def pad_values(values, pad: int = PAD) -> np.ndarray:
+    """The samples continued past each end of every axis by the cubic through its last
+    four points (so the padded spline matches the data's end behaviour, C2 across the border)."""
+    v = np.asarray(values, float)
+    for axis in range(v.ndim):
+        w = np.moveaxis(v, axis, 0)
+        n, idx = w.shape[0], np.arange(w.shape[0], dtype=float)
+        k = min(4, n)
+        if k < 4:  # too short for a cubic (a single time): repeat the end
+            lo, hi = np.repeat(w[:1], pad, 0), np.repeat(w[-1:], pad, 0)
+        else:
+            lo = np.stack([_extrapolate(idx[:4], w[:4], -j) for j in range(pad, 0, -1)])
+            hi = np.stack([_extrapolate(idx[-4:], w[-4:], n - 1 + j) for j in range(1, pad + 1)])
+        v = np.moveaxis(np.concatenate([lo, w, hi]), 0, axis)
+    return v
 
 
 def not_a_knot(axis, degree: int = DEGREE) -> np.ndarray:

@@ -255,9 +255,9 @@ class ThesisRH(RHUpdate):
         self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
         self.nx = 4
         h, vrm = stream.width, hyb.knowledge_scale * stream.u_max
-        x, dv, dT = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT")
-        x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM
-        step = ca.Function("listing_b8_step", [x, dv, dT], [x_next])
+        x, dv, dT, t = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT"), ca.SX.sym("t")
+        x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM (steady)
+        step = ca.Function("listing_b8_step", [x, dv, dT, t], [x_next])
         m = hyb.thesis_dv_max
         self.N = hyb.nodes
         self.nlp = MultipleShooting(step, 4, 2, self.N, lbu=[-m, -m], ubu=[m, m], t_min=1e-6, t_max=30.0,

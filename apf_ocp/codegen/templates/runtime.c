@@ -40,7 +40,7 @@ static double @NAME@_now(void) {
 }
 
 #if @UNAME@_METHOD == METHOD_HYBRID
-static void @NAME@_update(@NAME@_workspace* ws, const double* state);
+static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
 #endif
 
 @NAME@_workspace* @NAME@_create(void) {
