@@ -1,7 +1,7 @@
 """Where a scenario's fields are defined: the extent of gridded data, and currents
 that are not finite.
 
-CasADi's interpolants return 0 outside their grid, so nothing evaluated there may
+Outside its grid CasADi's B-spline is 0 (and the linear interpolant extrapolates), so nothing evaluated there may
 be reported: the simulator ends a run that leaves the data (status
 ``left_grid``), the OCP and the hybrid bound their nodes to the planner's data,
 and a start or goal off the data is bad input (:class:`~apf_ocp.scenario.Scenario`).

@@ -10,8 +10,8 @@ Hessian exist everywhere and are exact derivatives of the interpolated field;
 almost everywhere and its Jacobian jumps at grid lines (docs/flows.md).  Both
 evaluate inside SX graphs and generate C.
 
-CasADi's interpolants return 0 outside their grid without a word, so the grid's
-extent is explicit here: a start or goal outside it is bad input, a run whose
+Outside its knots CasADi's B-spline returns 0 without a word (the linear
+interpolant extrapolates its border cells), so the grid's extent is explicit here: a start or goal outside it is bad input, a run whose
 path leaves it ends with status ``left_grid`` (``outside = "stop"``, the
 default), or the inputs are clamped to the grid (``outside = "clamp"``: the
 field is continued by its values on the border).

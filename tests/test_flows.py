@@ -288,3 +288,28 @@ def test_generated_c_runs_on_gridded_data(tmp_path):
     c = codegen.run_harness(manifest)
     assert c["t_f"] == pytest.approx(r.t_f, abs=1e-9)
     assert c["final_state"]["x"] == pytest.approx(r.final_state["x"], abs=1e-6)
+
+
+def test_the_hybrid_plans_with_the_current_at_the_future_times_of_its_horizon():
+    """The RH update at time t plans in U(x, y, t + s): its plan, re-simulated on the planner's
+    own model from time t (8 RK4 substeps per interval), ends where the NLP says; the same
+    state at another time gives another plan."""
+    from apf_ocp.guidance.hybrid import SoundRH
+    sc = apf_ocp.Scenario(name="w(t)", current=F.ExpressionField("2*sin(2*pi*t/20)", "0.5*cos(2*pi*t/20)"),
+                          vehicle=Motorboat(accel_max=1.0), start=(0.0, 0.0), goal=(40.0, 60.0),
+                          mission=Mission(finish="goal"))
+    sc = sc.replace(hybrid=apf_ocp.HybridSettings(current_knowledge="full"))
+    rh = SoundRH(sc)
+    x0 = np.array([10.0, 20.0, 0.5, 0.5])
+    zeros = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng))
+    plans = {}
+    for t in (0.0, 5.0):
+        out = rh.function(x0, *zeros, 0, t)
+        assert int(out[5]) == 1
+        states, controls, T = rh.nlp.unpack(np.asarray(out[2]).ravel())
+        x, h = x0.copy(), T / rh.nlp.N
+        for k, u in enumerate(controls):
+            x = np.asarray(rh.planner.planner_step(x, u, h, t + k * h)).ravel()
+        np.testing.assert_allclose(x, states[-1], atol=1e-4)  # the NLP's 2 RK4 substeps against 8
+        plans[t] = states[-1]
+    assert np.linalg.norm(plans[0.0][:2] - plans[5.0][:2]) > 0.1

@@ -166,7 +166,7 @@ def test_planner_step_without_current_is_exact_kinematics(x, y, vx, vy, ax, ay, 
     """current_knowledge = "none": the planner's boat moves as x + v dt + a dt^2/2 (RK4 is exact)."""
     m = model("motorboat")
     assert m.knowledge_scale == 0.0
-    got = _np(m.planner_step(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), dt))
+    got = _np(m.planner_step(ca.DM([x, y, vx, vy]), ca.DM([ax, ay]), dt, 0.0))
     ref = [x + vx * dt + ax * dt ** 2 / 2, y + vy * dt + ay * dt ** 2 / 2, vx + ax * dt, vy + ay * dt]
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-11)
 

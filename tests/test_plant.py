@@ -259,7 +259,7 @@ def test_every_sail_fallback_is_a_warning():
 
 def test_statuses_are_the_documented_ones():
     assert STATUSES == ("converged", "not_converged", "infeasible", "hit_bank", "collision", "diverged",
-                        "interrupted")
+                        "interrupted", "left_grid")
     text = (ROOT / "docs" / "api.md").read_text()
     for status in STATUSES:
         assert f"`{status}`" in text, status

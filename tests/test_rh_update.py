@@ -28,8 +28,8 @@ def motor(*overrides):
 # ------------------------------------------------------------------ the stage API
 
 def small_nlp(fixed_time=None, path=True):
-    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    dyn = ca.Function("f", [x, u], [ca.vertcat(x[1], u[0])])
+    x, u, t = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("t")
+    dyn = ca.Function("f", [x, u, t], [ca.vertcat(x[1], u[0])])
     return MultipleShooting(step_function(dyn, 1), 2, 1, 5, lbu=[-1.0], ubu=[1.0],
                             path=(lambda u: [u[0] ** 2 - 0.5]) if path else None, fixed_time=fixed_time,
                             terminal="free" if fixed_time else "fixed",
@@ -95,7 +95,7 @@ def test_shift_moves_whole_stages_and_acts_alike_on_numbers_and_symbols(n):
 
 def test_kkt_function_vanishes_at_a_solution_and_not_elsewhere():
     nlp = small_nlp(fixed_time=2.0)
-    p = np.array([0.0, 0.0, 1.0, 0.0])
+    p = np.array([0.0, 0.0, 1.0, 0.0, 0.0])  # [x_start, x_goal, t0]
     sol = nlp.solve(p, nlp.pack(np.zeros((6, 2)), np.zeros((5, 1))))
     assert sol.success
     kkt = nlp.kkt_function()

@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from ..discretization import parabolic_part, parabolic_stream_step, step_function
+from ..domain import grid_bounds
 from ..errors import ScenarioError
 from ..initial_guess import apf_plan_guess
 from ..islands import path_constraints
@@ -183,10 +184,9 @@ class SoundRH(RHUpdate):
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
 
-        # The banks bound every node: the plant ends a run at a bank, so a measured state is never beyond one.
-        lbx, ubx = [-np.inf] * nx, [np.inf] * nx
-        if scenario.width is not None:
-            lbx[1], ubx[1] = 0.0, scenario.width
+        lbx, ubx = grid_bounds(planner.planner_grids, nx)  # nodes on the planner's data and between the banks:
+        if scenario.width is not None:  # the plant ends a run at a bank, so a measured state is never beyond one
+            lbx[1], ubx[1] = max(lbx[1], 0.0), min(ubx[1], scenario.width)
         opts = solver_options(hyb)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=path_constraints(scenario.islands, step),
