@@ -313,3 +313,12 @@ def test_the_hybrid_plans_with_the_current_at_the_future_times_of_its_horizon():
         np.testing.assert_allclose(x, states[-1], atol=1e-4)  # the NLP's 2 RK4 substeps against 8
         plans[t] = states[-1]
     assert np.linalg.norm(plans[0.0][:2] - plans[5.0][:2]) > 0.1
+
+
+def test_the_sailboat_hybrid_in_a_varying_wind_is_bad_input():
+    wind = F.Wind(10.0, 130.0, speed_expr="10 + 2*sin(t/5)")
+    sc = apf_ocp.Scenario(name="gusty", current=F.Uniform(0.0, 0.0), vehicle=Sailboat(), start=(80.0, 0.0),
+                          goal=(120.0, 200.0), wind=wind, width=200.0)
+    with pytest.raises(ScenarioError, match="steady, uniform wind") as err:
+        apf_ocp.solve(sc, "hybrid")
+    assert err.value.key == "wind"

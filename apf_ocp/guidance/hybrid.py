@@ -155,17 +155,17 @@ class SoundRH(RHUpdate):
         vehicle = scenario.vehicle
         if not vehicle.has_velocity_state:
             raise ScenarioError("the hybrid needs a motorboat or a sailboat", "vehicle.type", scenario.source)
-        self.relaxation = vehicle.relaxation(scenario.wind)  # None in a varying wind: plan the sail itself
-        self.braking = vehicle.relaxation(scenario.wind.steady()) if scenario.wind is not None else None
-        if isinstance(vehicle, Sailboat) and self.braking is None:
-            raise ScenarioError("the hybrid plans the sailboat over its whole push circle: it needs wind and "
-                                "vehicle.sail_half_range_deg = 90", "vehicle.sail_half_range_deg", scenario.source)
+        self.relaxation = vehicle.relaxation(scenario.wind)
+        if isinstance(vehicle, Sailboat) and self.relaxation is None:  # over sail angles it stalls at zero push
+            varies = scenario.wind is not None and scenario.wind.varies
+            raise ScenarioError("the hybrid plans the sailboat over its whole push circle: it needs a steady, uniform wind"
+                                + (" (this one varies)" if varies else " and vehicle.sail_half_range_deg = 90"),
+                                "wind" if varies else "vehicle.sail_half_range_deg", scenario.source)
         self.nx = nx = len(vehicle.states)
         x, planner, t = ca.SX.sym("x", nx), self.planner, ca.SX.sym("t")
         if self.relaxation is not None:  # plan over the convexified sail set, map back
             nu = len(self.relaxation.controls)
-            w = ca.SX.sym("w", nu)
-            cur = planner.planner_current(x[:2], t)
+            w, cur = ca.SX.sym("w", nu), planner.planner_current(x[:2], t)
             dyn = ca.Function("relaxed", [x, w, t], [self.relaxation.dynamics(x, w, (cur[0], cur[1]))])
             lbu, ubu, path = self.relaxation.lbu, self.relaxation.ubu, self.relaxation.path
         else:
@@ -178,7 +178,7 @@ class SoundRH(RHUpdate):
         def cost_to_go(xN, p):  # at the horizon's end, t0 + h (t0 the last parameter)
             r, g, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
             v = xN[2:4] + planner.planner_current(r, tN)
-            v_des = desired_velocity(scenario, planner, r, v, g, self.braking, tN)
+            v_des = desired_velocity(scenario, planner, r, v, g, self.relaxation, tN)
             return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
 
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
