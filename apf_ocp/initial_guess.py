@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from .guidance.apf import APFGuidance
+from .time_to_go import cached_time_to_go
 from .simulate import goal_state, initial_state, simulate
 from .transcription import Solution
 
@@ -132,3 +133,20 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
         lo, hi = nlp.control_bounds(0)
         us = ca.fmin(ca.fmax(us, ca.DM(lo)), ca.DM(hi))
     return ca.Function("apf_plan_guess", [x0, t0], [nlp.pack(states, us)], ["x", "t"], ["w"])
+
+
+def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
+    """(w, label): the time-to-go field's characteristic path from the start (see
+    :mod:`apf_ocp.time_to_go`), resampled onto the OCP grid; the heading of each interval
+    is that of the velocity through the water there, and T the path's time."""
+    sc, N = problem.scenario, problem.nodes
+    ttg = cached_time_to_go(sc)
+    t, path = ttg.characteristic_path(sc.start)
+    T = float(t[-1])
+    tn = np.linspace(0.0, T, N + 1)
+    states = np.column_stack([np.interp(tn, t, path[:, 0]), np.interp(tn, t, path[:, 1])])
+    current = np.asarray(problem.planner.planner_current(states[:-1].T, 0.0)).T
+    water = np.diff(states, axis=0) / (T / N) - current
+    controls = np.arctan2(water[:, 1], water[:, 0])[:, None]
+    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), (
+        f"time-to-go characteristic (T = {T:.4f} s, {ttg.resolution:g} m grid)")

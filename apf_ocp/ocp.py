@@ -24,7 +24,7 @@ from .discretization import step_function, thesis_step
 from .domain import check_current, grid_bounds, left_grids
 from .errors import ScenarioError
 from .islands import path_constraints
-from .initial_guess import apf_guess, guesses, interpolate_solution, rollout
+from .initial_guess import apf_guess, guesses, interpolate_solution, rollout, time_to_go_guess
 from .model import Model, compile_model
 from .results import Result
 from .simulate import ENDINGS, Law, build_result, goal_state, initial_state, simulate
@@ -200,6 +200,8 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
       guess; more starts are solved on a coarse grid and the ``REFINE`` best
       coarse optima are refined on the full grid.
     - "apf": the APF rollout, resampled onto the grid, seeds one solve.
+    - "time_to_go": the characteristic path of the time-to-go field (the heading boat),
+      resampled onto the grid, seeds one solve.
     """
     p = problem.parameters()
     if w0 is not None:
@@ -217,9 +219,10 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         if sol.success or not best.success:
             return sol, sols
         how, n = "line", max(n, 2)  # the mapped seed failed: fall back to multi-start
-    if how == "apf":
-        sol = problem.nlp.solve(p, apf_guess(problem))
-        sol.extra["guess"] = "APF rollout"
+    if how in ("apf", "time_to_go"):
+        guess, label = (apf_guess(problem), "APF rollout") if how == "apf" else time_to_go_guess(problem)
+        sol = problem.nlp.solve(p, guess)
+        sol.extra["guess"] = label
         return sol, [sol]
     if n == 1 or problem.nodes <= 10:
         sols = _solve_guesses(problem, p, guesses(problem, n))

@@ -1,0 +1,194 @@
+"""Zermelo's minimum-time map on a grid: the viscosity solution of the HJB equation
+
+    V |grad T| - U . grad T = 1,   T = 0 at the goal,
+
+for a boat of speed V through the water in a steady current U (T [s] is the time to
+reach the goal).  The scheme is semi-Lagrangian (discrete dynamic programming): at each
+grid node x_i,
+
+    T_i = min over headings a of [ tau + T(x_i + tau (U_i + V a)) ],
+
+with T between nodes by bilinear interpolation.  The minimum is taken over 48 headings
+and refined by the vertex of the parabola through the best one and its neighbours.
+Each tau takes the foot point to the next grid line across the sweep, capped at four
+cells of travel.  The system is solved by Gauss-Seidel sweeps, row by row and column by
+column in the four orderings; each line is vectorized in NumPy, and a line is skipped
+while neither it nor its neighbours changed.  The foot stencils do not depend on T, so
+they are computed once.  The scheme is monotone and consistent, so it converges to the
+viscosity solution, with first-order error in the grid spacing (measured in
+tests/test_time_to_go.py and docs/time_to_go.md).  Nodes within two cells of the goal
+start from the exact time in their own (locally uniform) current.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: headings tried per node (the best is then refined by a parabola through it and its neighbours)
+HEADINGS = 48
+#: the most cells a foot point may travel (a characteristic almost along the sweep's lines)
+MAX_CELLS = 4.0
+#: a value this large is "unreachable" (kept finite so interpolation stays finite)
+UNREACHABLE = 1e9
+
+
+@dataclass
+class ZermeloGrid:
+    """The problem on a grid: node coordinates ``x`` (nx,), ``y`` (ny,) [m], the current
+    ``u``, ``v`` (ny, nx) [m/s], the boat's ``speed`` [m/s], the ``goal`` [m], and
+    ``blocked`` (ny, nx) nodes no path may use (islands; outside the banks is off the grid)."""
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    speed: float
+    goal: tuple
+    blocked: np.ndarray | None = None
+
+
+def _interpolate(T, x0, y0, hx, hy, px, py):
+    """Bilinear interpolation of T (ny, nx) at the points (px, py); UNREACHABLE off the grid."""
+    ny, nx = T.shape
+    fx, fy = (px - x0) / hx, (py - y0) / hy
+    inside = (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    i = np.clip(np.floor(fx).astype(int), 0, nx - 2)
+    j = np.clip(np.floor(fy).astype(int), 0, ny - 2)
+    sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
+    value = ((1 - sx) * (1 - sy) * T[j, i] + sx * (1 - sy) * T[j, i + 1]
+             + (1 - sx) * sy * T[j + 1, i] + sx * sy * T[j + 1, i + 1])
+    return np.where(inside, np.minimum(value, UNREACHABLE), UNREACHABLE)
+
+
+def _candidates(T, grid, rows, cols, theta, axis):
+    """tau + T(foot) for heading angles ``theta`` (k, n) at the nodes (rows, cols).
+
+    tau takes the foot point to the next grid line across ``axis`` (0: rows, the foot on
+    the row above or below; 1: columns), so that in a sweep along that axis the foot lies
+    on a line already updated and information crosses the grid in one sweep; tau is
+    capped at MAX_CELLS cells of travel (a path almost along the line)."""
+    hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
+    U, Vc = grid.u[rows, cols], grid.v[rows, cols]
+    gx = U + grid.speed * np.cos(theta)
+    gy = Vc + grid.speed * np.sin(theta)
+    g = np.hypot(gx, gy)
+    across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
+        tau = np.where(g > 1e-9, tau, UNREACHABLE)
+    px, py = grid.x[cols] + tau * gx, grid.y[rows] + tau * gy
+    return tau + _interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
+
+
+def _feet(grid, axis):
+    """For every node and each of the HEADINGS headings, what does not depend on T: the
+    time tau to the foot point and its bilinear stencil (flat corner index, weights), so a
+    sweep only gathers and weighs T.  Arrays of shape (HEADINGS, ny, nx)."""
+    ny, nx = grid.u.shape
+    hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
+    theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)[:, None, None]
+    gx = grid.u[None] + grid.speed * np.cos(theta)
+    gy = grid.v[None] + grid.speed * np.sin(theta)
+    g = np.hypot(gx, gy)
+    across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
+    X, Y = np.meshgrid(grid.x, grid.y)
+    fx = (X[None] + tau * gx - grid.x[0]) / hx
+    fy = (Y[None] + tau * gy - grid.y[0]) / hy
+    valid = (g > 1e-9) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    i = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
+    j = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
+    sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
+    tau = np.where(valid, tau, UNREACHABLE)
+    return {"tau": tau, "corner": j * nx + i, "sx": sx, "sy": sy, "nx": nx}
+
+
+def _gather(Tf, feet, sel):
+    """tau + T(foot) for the HEADINGS headings at the nodes ``sel`` (an index into (ny, nx))."""
+    c, sx, sy = feet["corner"][sel], feet["sx"][sel], feet["sy"][sel]
+    nx = feet["nx"]
+    value = ((1 - sx) * ((1 - sy) * Tf[c] + sy * Tf[c + nx]) + sx * ((1 - sy) * Tf[c + 1] + sy * Tf[c + nx + 1]))
+    return feet["tau"][sel] + np.minimum(value, UNREACHABLE)
+
+
+def _update(T, grid, feet, sel, rows, cols, axis, fixed):
+    """New values at the nodes (rows, cols): the minimum over the headings, refined by the
+    vertex of the parabola through the best one and its neighbours."""
+    values = _gather(T.reshape(-1), feet, sel)
+    n = values.shape[1]
+    k = np.argmin(values, axis=0)
+    idx = np.arange(n)
+    f0, f1, f2 = values[(k - 1) % HEADINGS, idx], values[k, idx], values[(k + 1) % HEADINGS, idx]
+    curvature = f0 - 2 * f1 + f2
+    step = 2 * math.pi / HEADINGS
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curvature > 1e-15, 0.5 * (f0 - f2) / curvature, 0.0)
+    refined = k * step + np.clip(shift, -1.0, 1.0) * step
+    best = np.minimum(f1, _candidates(T, grid, rows, cols, refined[None, :], axis)[0])
+    new = np.minimum(T[rows, cols], best)
+    return np.where(fixed[rows, cols], T[rows, cols], new)
+
+
+def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
+    """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change"}: see the module docstring."""
+    x, y = np.asarray(grid.x, float), np.asarray(grid.y, float)
+    X, Y = np.meshgrid(x, y)
+    h = min(x[1] - x[0], y[1] - y[0])
+    T = np.full(X.shape, UNREACHABLE)
+    # seed: nodes within two cells of the goal take the exact uniform-current time in their own current
+    d = np.hypot(X - grid.goal[0], Y - grid.goal[1])
+    near = d <= 2.0 * h
+    if not near.any():
+        raise ValueError("the goal is not on the grid")
+    V, cu, cv = grid.speed, grid.u, grid.v
+    a = V * V - (cu * cu + cv * cv)
+    dx, dy = grid.goal[0] - X, grid.goal[1] - Y
+    b = dx * cu + dy * cv
+    with np.errstate(invalid="ignore", divide="ignore"):
+        exact = np.where(a > 1e-12, (-b + np.sqrt(np.maximum(b * b + a * (dx * dx + dy * dy), 0.0))) / a,
+                         UNREACHABLE)
+    T[near] = exact[near]
+    fixed = near.copy()
+    blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
+    fixed |= blocked
+    T[blocked] = UNREACHABLE
+    ny, nx = X.shape
+    change, sweeps = math.inf, 0
+    orders = [("row", range(ny)), ("row", range(ny - 1, -1, -1)), ("col", range(nx)), ("col", range(nx - 1, -1, -1))]
+    feet = {"row": _feet(grid, 0), "col": _feet(grid, 1)}
+    # a line depends only on itself and its two neighbours (its feet lie there): skip it while none changed
+    changed = {"row": np.ones(ny, np.int64), "col": np.ones(nx, np.int64)}
+    updated = {"row": np.zeros(ny, np.int64), "col": np.zeros(nx, np.int64)}
+    clock = 1
+    while sweeps < max_sweeps:
+        before = T.copy()
+        for kind, order in orders:
+            count = ny if kind == "row" else nx
+            for k in order:
+                lo, hi = max(k - 1, 0), min(k + 2, count)
+                if changed[kind][lo:hi].max() <= updated[kind][k]:
+                    continue
+                clock += 1
+                updated[kind][k] = clock
+                if kind == "row":
+                    rows, cols, axis, sel = np.full(nx, k), np.arange(nx), 0, (slice(None), k, slice(None))
+                else:
+                    rows, cols, axis, sel = np.arange(ny), np.full(ny, k), 1, (slice(None), slice(None), k)
+                old = T[rows, cols]
+                new = _update(T, grid, feet[kind], sel, rows, cols, axis, fixed)
+                moved = np.abs(new - old) > tol * (1.0 + np.minimum(old, UNREACHABLE / 2))
+                if moved.any():
+                    T[rows, cols] = new
+                    changed["row"][rows[moved]] = clock
+                    changed["col"][cols[moved]] = clock
+        sweeps += 1
+        reach = T < UNREACHABLE / 2
+        if np.any(reach & (before >= UNREACHABLE / 2)):  # the front still moves
+            change = math.inf
+        else:
+            change = float(np.max(np.abs(T[reach] - before[reach]))) if reach.any() else 0.0
+        if change <= tol * (1.0 + float(np.max(T[reach], initial=0.0))):
+            break
+    return T, {"sweeps": sweeps, "change": change}

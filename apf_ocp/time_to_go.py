@@ -1,0 +1,194 @@
+"""The time-to-go field of a scenario: the minimum time T(x, y) [s] to reach the goal
+from every point of a grid, from the same model as every method (its current Function),
+as a CasADi interpolant with exact gradient.
+
+``time_to_go(scenario)`` solves Zermelo's HJB equation on a grid (:mod:`apf_ocp.hjb`)
+and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
+position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
+optimal path from a start, following -grad T) and ``plot``.
+
+Status (issue 13, in progress): the heading boat in a steady current.  The motorboat's
+and the sailboat's reductions to a sustained speed, the cache, and the uses as a
+potential, as the hybrid's terminal cost and as the OCP's guess are not built yet.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import ScenarioError
+from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo
+from .model import compile_model
+from .splines import spline_function
+from .vehicles import HeadingBoat
+
+#: cells along the longer side of the default grid
+DEFAULT_CELLS = 200
+#: the default box in open water reaches this fraction of the start-goal distance beyond them
+MARGIN = 0.5
+
+
+@dataclass(eq=False)
+class TimeToGo:
+    """T on a grid: ``x`` (nx,), ``y`` (ny,) [m], ``values`` (ny, nx) [s] (``inf`` where
+    the goal cannot be reached), the boat's ``speed`` [m/s], the ``goal``, and ``info``
+    (the solver's sweeps and its time [s])."""
+    x: np.ndarray
+    y: np.ndarray
+    values: np.ndarray
+    speed: float
+    goal: tuple
+    model: object = field(repr=False, default=None)
+    info: dict = field(default_factory=dict)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def resolution(self) -> float:
+        return float(min(self.x[1] - self.x[0], self.y[1] - self.y[0]))
+
+    def at(self) -> ca.Function:
+        """``T(r) -> t`` [s]: the cubic B-spline through the grid values (exact gradient and
+        Hessian; unreachable nodes are capped at 1.5 times the largest reachable time)."""
+        if "at" not in self._cache:
+            finite = np.isfinite(self.values)
+            cap = 1.5 * float(self.values[finite].max()) if finite.any() else 1.0
+            values = np.where(finite, self.values, cap).T  # axes (x, y)
+            spline = spline_function("time_to_go", [self.x, self.y], [values])
+            r = ca.SX.sym("r", 2)
+            self._cache["at"] = ca.Function("T", [r], [spline(r)], ["r"], ["T"])
+        return self._cache["at"]
+
+    def __call__(self, x, y) -> float:
+        """T at one point [s] (the interpolant)."""
+        return float(self.at()(ca.vertcat(float(x), float(y))))
+
+    def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None):
+        """(t, positions (n, 2)): the path from ``start`` along the optimal heading
+        a = -grad T / |grad T|, dx/dt = U + V a (RK4, a quarter cell per step), until the
+        goal is within one cell; the last step goes straight to it."""
+        if "heading" not in self._cache:
+            r = ca.SX.sym("r", 2)
+            g = ca.gradient(self.at()(r), r)
+            a = -g / ca.sqrt(ca.sumsqr(g) + 1e-300)
+            uv = self.model.current(r, 0.0)
+            self._cache["heading"] = ca.Function("velocity", [r], [uv + self.speed * a])
+        f = self._cache["heading"]
+        goal = np.asarray(self.goal, float)
+        umax = float(np.max(np.hypot(*[np.asarray(c) for c in self._current_grid()]))) if self.model else 0.0
+        dt = self.resolution / steps_per_cell / (self.speed + umax)
+        t_max = t_max if t_max is not None else 10.0 * self(start[0], start[1]) + 10.0 * dt
+        p, t = np.asarray(start, float), 0.0
+        ts, ps = [0.0], [p.copy()]
+        while t < t_max and np.linalg.norm(p - goal) > self.resolution:
+            k1 = np.asarray(f(p)).ravel()
+            k2 = np.asarray(f(p + 0.5 * dt * k1)).ravel()
+            k3 = np.asarray(f(p + 0.5 * dt * k2)).ravel()
+            k4 = np.asarray(f(p + dt * k3)).ravel()
+            p = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += dt
+            ts.append(t)
+            ps.append(p.copy())
+        # the last piece: straight to the goal in the local current (uniform-current Zermelo)
+        d = goal - p
+        c = np.asarray(self.model.current(p, 0.0)).ravel()
+        a2, b = self.speed ** 2 - c @ c, d @ c
+        if a2 > 0:
+            ts.append(t + (-b + math.sqrt(b * b + a2 * (d @ d))) / a2)
+            ps.append(goal.copy())
+        return np.array(ts), np.array(ps)
+
+    def _current_grid(self):
+        X, Y = np.meshgrid(self.x, self.y)
+        uv = np.asarray(self.model.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()]), 0.0))
+        return uv[0].reshape(X.shape), uv[1].reshape(X.shape)
+
+    def plot(self, ax=None, start=None, levels: int = 20):
+        """Contours of T and the optimal heading field; the characteristic path from
+        ``start`` when given.  Returns the matplotlib Figure."""
+        import matplotlib.pyplot as plt
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+        else:
+            fig = ax.figure
+        X, Y = np.meshgrid(self.x, self.y)
+        shown = np.where(np.isfinite(self.values), self.values, np.nan)
+        cs = ax.contourf(X, Y, shown, levels=levels, cmap="viridis")
+        fig.colorbar(cs, ax=ax, label="time to go T [s]")
+        gy, gx = np.gradient(np.nan_to_num(shown, nan=np.nanmax(shown)), self.y, self.x)
+        step = max(1, len(self.x) // 25)
+        norm = np.hypot(gx, gy) + 1e-300
+        ax.quiver(X[::step, ::step], Y[::step, ::step], -(gx / norm)[::step, ::step], -(gy / norm)[::step, ::step],
+                  color="w", alpha=0.6, scale=40, label="optimal heading")
+        ax.plot(*self.goal, "r*", ms=12, label="goal")
+        if start is not None:
+            _, path = self.characteristic_path(start)
+            ax.plot(path[:, 0], path[:, 1], "k-", lw=1.5, label=f"characteristic from start (T = {self(*start):.2f} s)")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal")
+        ax.legend(loc="best", fontsize=8)
+        return fig
+
+
+def default_bounds(scenario) -> tuple:
+    """(x0, x1, y0, y1) [m]: between the banks (a river), or a box about the start and the
+    goal, MARGIN of their distance beyond each (open water)."""
+    (ax_, ay), (bx, by) = scenario.start, scenario.goal
+    distance = math.hypot(bx - ax_, by - ay)
+    m = MARGIN * distance
+    if scenario.width is not None:
+        m = max(m, 0.5 * scenario.width)
+        return min(ax_, bx) - m, max(ax_, bx) + m, 0.0, scenario.width
+    return min(ax_, bx) - m, max(ax_, bx) + m, min(ay, by) - m, max(ay, by) + m
+
+
+def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7) -> TimeToGo:
+    """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
+    (default: DEFAULT_CELLS cells along the longer side) over ``bounds`` (x0, x1, y0, y1)
+    [m] (default: :func:`default_bounds`)."""
+    vehicle = scenario.vehicle
+    if not isinstance(vehicle, HeadingBoat):
+        raise ScenarioError("the time-to-go field covers the heading boat (constant speed through the water) so "
+                            f"far, not the {vehicle.kind}", "vehicle.type", scenario.source)
+    model = compile_model(scenario, knowledge_scale=1.0)
+    if not model.steady:
+        raise ScenarioError("the time-to-go field is computed for a steady current; this one changes in time",
+                            "stream", scenario.source)
+    x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
+    if not (x1 > x0 and y1 > y0):
+        raise ScenarioError(f"bounds must be (x0, x1, y0, y1) with x1 > x0 and y1 > y0, got {bounds}", "bounds")
+    h = max(x1 - x0, y1 - y0) / DEFAULT_CELLS if resolution is None else float(resolution)
+    if not (h > 0 and math.isfinite(h)):
+        raise ScenarioError(f"resolution must be a positive number of metres, got {resolution!r}", "resolution")
+    xs = np.linspace(x0, x1, int(round((x1 - x0) / h)) + 1)
+    ys = np.linspace(y0, y1, int(round((y1 - y0) / h)) + 1)
+    if len(xs) < 4 or len(ys) < 4:
+        raise ScenarioError(f"resolution {h:g} m leaves fewer than 4 nodes along a side of the box", "resolution")
+    gx, gy = scenario.goal
+    if not (x0 <= gx <= x1 and y0 <= gy <= y1):
+        raise ScenarioError(f"the goal ({gx:g}, {gy:g}) is outside the bounds {x0:g}..{x1:g} x {y0:g}..{y1:g} m",
+                            "bounds")
+    X, Y = np.meshgrid(xs, ys)
+    uv = np.asarray(model.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()]), 0.0))
+    blocked = np.zeros(X.shape, bool)
+    for island in scenario.islands:
+        blocked |= np.asarray([island.contains(p) for p in zip(X.ravel(), Y.ravel())]).reshape(X.shape)
+    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), vehicle.speed, (gx, gy), blocked)
+    tic = time.perf_counter()
+    T, info = solve_zermelo(grid, tol=tol)
+    info["solve_s"] = time.perf_counter() - tic
+    T = np.where(T >= UNREACHABLE / 2, np.inf, T)
+    return TimeToGo(xs, ys, T, vehicle.speed, (gx, gy), model, info)
+
+
+def cached_time_to_go(scenario, resolution: float | None = None, bounds=None) -> TimeToGo:
+    """:func:`time_to_go`, computed once per scenario object, resolution and bounds."""
+    cache = scenario.__dict__.setdefault("_time_to_go", {})
+    key = (resolution, None if bounds is None else tuple(float(b) for b in bounds))
+    if key not in cache:
+        cache[key] = time_to_go(scenario, resolution, bounds)
+    return cache[key]

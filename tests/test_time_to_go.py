@@ -1,0 +1,123 @@
+"""The time-to-go field (issue 13, in progress): Zermelo's HJB solution on a grid
+against closed-form and quadrature references and against the minimum-time OCP, its
+first-order convergence, its interpolant and its characteristic path."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import apf_ocp
+from apf_ocp.errors import ScenarioError
+from apf_ocp.time_to_go import time_to_go
+from apf_ocp.vehicles import HeadingBoat, Motorboat
+
+from test_zermelo import PROFILES, reference, uniform_reference
+
+ROOT = Path(__file__).resolve().parents[1]
+SAILBOAT = ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml"
+
+
+def boat(current, start, goal, speed=1.0, width=None, **mission):
+    return apf_ocp.Scenario(name="ttg", current=current, vehicle=HeadingBoat(speed=speed), start=start, goal=goal,
+                            width=width, mission=apf_ocp.Mission(finish="goal", **mission))
+
+
+def table_3_1_boat(start=(80.0, 0.0)):
+    """The Table 3.1 stream (Eq. 3.1-3.4) with a heading boat at 15 m/s (faster than the
+    12.5 m/s peak current, so every point reaches the goal)."""
+    sc = apf_ocp.load_scenario(SAILBOAT, ["mission.finish='goal'", "ocp.nodes=60"])
+    return sc.replace(vehicle=HeadingBoat(speed=15.0), wind=None, start=start)
+
+
+def test_uniform_current_matches_the_closed_form_and_converges():
+    c, goal = (0.3, 0.1), (10.0, 10.0)
+    sc = boat(apf_ocp.Uniform(*c), (0.0, 0.0), goal)
+    starts = [(0.0, 0.0), (-3.0, 6.0), (14.0, 2.0), (5.0, 14.0), (8.0, -4.0)]
+    errors = {}
+    for h in (0.5, 0.25):
+        ttg = time_to_go(sc, resolution=h)
+        errors[h] = max(abs(ttg(*s) - uniform_reference(np.array(c), np.subtract(goal, s))[0]) for s in starts)
+    assert errors[0.25] <= 0.04          # measured 0.033 s (0.3% of the 11 s crossing)
+    assert errors[0.25] < 0.8 * errors[0.5]
+
+
+@pytest.mark.parametrize("profile", ["shear", "parabolic"])
+def test_a_current_along_x_matches_the_quadrature_reference(profile):
+    ref = reference(profile, 6.0)
+    sc = boat(PROFILES[profile][2](), (0.0, 0.0), (6.0, 10.0), width=10.0)
+    err = {h: abs(time_to_go(sc, resolution=h)(0.0, 0.0) - ref.T) for h in (0.2, 0.1)}
+    assert err[0.1] <= 0.03 and err[0.1] <= 0.7 * err[0.2]  # shear: 0.041 then 0.024 s of 10.5 s
+
+
+def test_table_3_1_converges_to_the_ocp_at_first_order():
+    sc = table_3_1_boat()
+    ocp = apf_ocp.solve(sc.replace(ocp=apf_ocp.OCPSettings(nodes=200)), "ocp")
+    assert ocp.status == "converged"
+    err = {h: abs(time_to_go(sc, resolution=h)(*sc.start) - ocp.t_f) for h in (4.0, 2.0)}
+    assert err[2.0] <= 0.5 * err[4.0] and err[2.0] < 0.03  # measured 0.051 and 0.021 s of 14.01 s
+
+
+def test_twenty_random_starts_agree_with_the_ocp_within_the_grid_error():
+    sc = table_3_1_boat()
+    coarse, fine = time_to_go(sc, resolution=2.0), time_to_go(sc, resolution=1.0)
+    rng = np.random.default_rng(13)
+    worst = {2.0: 0.0, 1.0: 0.0}
+    for _ in range(20):
+        s = (rng.uniform(20.0, 200.0), rng.uniform(0.0, 150.0))
+        r = apf_ocp.solve(sc.replace(start=s), "ocp")
+        assert r.status == "converged"
+        worst[2.0] = max(worst[2.0], abs(coarse(*s) - r.t_f))
+        worst[1.0] = max(worst[1.0], abs(fine(*s) - r.t_f))
+    assert worst[1.0] <= 0.6 * worst[2.0]  # first order: the worst error halves with the spacing
+    assert worst[1.0] <= 0.05              # measured 0.039 s (of 5-18 s) at 1 m
+
+
+def test_the_characteristic_path_is_a_feasible_near_optimal_crossing():
+    sc = table_3_1_boat()
+    ttg = time_to_go(sc, resolution=2.0)
+    t, path = ttg.characteristic_path(sc.start)
+    np.testing.assert_allclose(path[-1], sc.goal)
+    assert np.all((path[:, 1] >= -1e-6) & (path[:, 1] <= 200.0 + 1e-6))
+    ocp = apf_ocp.solve(sc, "ocp")
+    assert ocp.t_f - 1e-3 <= t[-1] <= 1.002 * ocp.t_f  # a real path: not faster than the optimum
+
+
+def test_the_interpolant_goes_through_the_grid_values_with_a_gradient():
+    ttg = time_to_go(boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0)), resolution=1.0)
+    j, i = 7, 9
+    assert ttg(ttg.x[i], ttg.y[j]) == pytest.approx(ttg.values[j, i], abs=1e-9)
+    import casadi as ca
+    r = ca.SX.sym("r", 2)
+    grad = ca.Function("g", [r], [ca.gradient(ttg.at()(r), r)])
+    p, e = np.array([2.3, 4.1]), 1e-6
+    fd = [(ttg(*(p + e * d)) - ttg(*(p - e * d))) / (2 * e) for d in np.eye(2)]
+    np.testing.assert_allclose(np.asarray(grad(p)).ravel(), fd, rtol=1e-6)
+    # along -grad T the boat's speed over ground makes dT/dt = -1 (the HJB equation, to the grid's error)
+    g = np.asarray(grad(p)).ravel()
+    a = -g / np.linalg.norm(g)
+    assert g @ (np.array([0.3, 0.1]) + a) == pytest.approx(-1.0, abs=0.02)
+
+
+def test_bad_input():
+    with pytest.raises(ScenarioError, match="heading boat") as err:
+        time_to_go(apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml"))
+    assert err.value.key == "vehicle.type"
+    sc = boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))
+    with pytest.raises(ScenarioError, match="outside the bounds"):
+        time_to_go(sc, bounds=(0.0, 5.0, 0.0, 5.0))
+    with pytest.raises(ScenarioError, match="resolution"):
+        time_to_go(sc, resolution=-1.0)
+    assert Motorboat  # the motorboat's reduction is issue 13's next step
+
+
+def test_the_ocp_seeded_from_the_characteristic_path_needs_one_solve():
+    sc = table_3_1_boat()
+    default = apf_ocp.solve(sc.replace(ocp=apf_ocp.OCPSettings(nodes=30)), "ocp")
+    seeded = apf_ocp.solve(sc.replace(ocp=apf_ocp.OCPSettings(nodes=30, initial_guess="time_to_go")), "ocp")
+    assert seeded.status == "converged"
+    assert len(seeded.extra["starts"]) == 1 and "characteristic" in seeded.extra["starts"][0]["guess"]
+    assert seeded.t_f == pytest.approx(default.t_f, rel=1e-9)
+    assert seeded.extra["starts"][0]["iterations"] <= 10  # measured 6 (the default search: 36 in three solves)
