@@ -22,7 +22,7 @@ start from the exact time in their own (locally uniform) current.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -37,8 +37,11 @@ UNREACHABLE = 1e9
 @dataclass
 class ZermeloGrid:
     """The problem on a grid: node coordinates ``x`` (nx,), ``y`` (ny,) [m], the current
-    ``u``, ``v`` (ny, nx) [m/s], the boat's ``speed`` [m/s], the ``goal`` [m], and
-    ``blocked`` (ny, nx) nodes no path may use (islands; outside the banks is off the grid)."""
+    ``u``, ``v`` (ny, nx) [m/s], the boat's ``speed`` [m/s], the ``goal`` [m],
+    ``blocked`` (ny, nx) nodes no path may use (islands; outside the banks is off the grid),
+    and ``cost`` (ny, nx) the running cost per second (>= 1; None: 1, so T is a time).
+    With a cost, T is the least integral of the cost to the goal, and the HJB equation
+    reads V |grad T| - U . grad T = cost."""
     x: np.ndarray
     y: np.ndarray
     u: np.ndarray
@@ -46,6 +49,10 @@ class ZermeloGrid:
     speed: float
     goal: tuple
     blocked: np.ndarray | None = None
+    cost: np.ndarray | None = None
+
+    def running_cost(self) -> np.ndarray:
+        return np.ones(self.u.shape) if self.cost is None else np.asarray(self.cost, float)
 
 
 def _interpolate(T, x0, y0, hx, hy, px, py):
@@ -78,7 +85,7 @@ def _candidates(T, grid, rows, cols, theta, axis):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
         tau = np.where(g > 1e-9, tau, UNREACHABLE)
     px, py = grid.x[cols] + tau * gx, grid.y[rows] + tau * gy
-    return tau + _interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
+    return tau * grid.running_cost()[rows, cols] + _interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
 
 
 def _feet(grid, axis):
@@ -101,7 +108,7 @@ def _feet(grid, axis):
     i = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
     j = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
     sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
-    tau = np.where(valid, tau, UNREACHABLE)
+    tau = np.where(valid, tau * grid.running_cost()[None], UNREACHABLE)  # the cost of the step
     return {"tau": tau, "corner": j * nx + i, "sx": sx, "sy": sy, "nx": nx}
 
 
@@ -133,6 +140,7 @@ def _update(T, grid, feet, sel, rows, cols, axis, fixed):
 
 def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
     """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change"}: see the module docstring."""
+    grid = replace(grid, cost=grid.running_cost())  # one array, not one per line update
     x, y = np.asarray(grid.x, float), np.asarray(grid.y, float)
     X, Y = np.meshgrid(x, y)
     h = min(x[1] - x[0], y[1] - y[0])
@@ -149,7 +157,7 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
     with np.errstate(invalid="ignore", divide="ignore"):
         exact = np.where(a > 1e-12, (-b + np.sqrt(np.maximum(b * b + a * (dx * dx + dy * dy), 0.0))) / a,
                          UNREACHABLE)
-    T[near] = exact[near]
+    T[near] = (exact * grid.running_cost())[near]
     fixed = near.copy()
     blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
     fixed |= blocked

@@ -12,6 +12,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from .errors import ScenarioError
 from .guidance.apf import APFGuidance
 from .time_to_go import cached_time_to_go
 from .simulate import goal_state, initial_state, simulate
@@ -140,6 +141,8 @@ def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     :mod:`apf_ocp.time_to_go`), resampled onto the OCP grid; the heading of each interval
     is that of the velocity through the water there, and T the path's time."""
     sc, N = problem.scenario, problem.nodes
+    if problem.relaxation is not None or sc.vehicle.kind != "heading_boat":
+        raise ScenarioError("the time-to-go guess covers the heading boat so far", "ocp.initial_guess", sc.source)
     ttg = cached_time_to_go(sc)
     t, path = ttg.characteristic_path(sc.start)
     T = float(t[-1])

@@ -165,8 +165,25 @@ class PotentialSum(Potential):
         return total
 
 
+@dataclass(frozen=True, eq=False)
+class TimeToGoAttractive(Potential):
+    """phi = 1/2 q (V T(p))^2: the time-to-go field T [s] (:mod:`apf_ocp.time_to_go`) as a
+    navigation potential.  V T is a distance [m] (the Euclidean one in still water, where
+    phi is the quadratic potential of matrix q I), so the APF's gains carry over; squared,
+    so that its gradient q V^2 T grad T vanishes at the goal.  T has no local minima (a
+    value function), and neither has phi.  ``time_to_go`` is T's CasADi Function of the
+    position (the goal is the field's own)."""
+    time_to_go: object
+    speed: float
+    q: float
+
+    def value(self, p, goal):
+        distance = self.speed * self.time_to_go(p)
+        return 0.5 * self.q * distance * distance
+
+
 ATTRACTIVE_TYPES = {"quadratic": QuadraticAttractive, "gaussian": GaussianAttractive,
-                    "harmonic": HarmonicAttractive}
+                    "harmonic": HarmonicAttractive, "time_to_go": TimeToGoAttractive}
 REPULSIVE_TYPES = {"ellipse": EllipseRepulsive, "exponential": ExponentialRepulsive,
                    "inverse_distance": InverseDistanceRepulsive}
 

@@ -13,12 +13,14 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from . import fields as F
 from . import potentials as P
 from .checks import number, string, vector2
 from .errors import ScenarioError
 from .gridded import grid_fields
+from .time_to_go import cached_time_to_go
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
 from .islands import Island, check_outside
 from .vehicles import KinematicSailboat, Sailboat, Vehicle
@@ -147,7 +149,13 @@ class Scenario:
     # -- derived pieces
     def potential(self) -> P.PotentialSum:
         """The guidance potential: the attractive term, the obstacles and a repulsion
-        from each island (``apf.island_weight``, ``apf.island_range``)."""
+        from each island (``apf.island_weight``, ``apf.island_range``).  With
+        ``apf.attractive = "time_to_go"`` it is the time-to-go field alone: the obstacles
+        are its running cost and the islands its walls (:func:`apf_ocp.time_to_go.time_to_go`)."""
+        if self.apf.attractive == "time_to_go":
+            ttg = cached_time_to_go(self, knowledge_scale=self.apf.knowledge_scale)
+            q = float(np.trace(np.asarray(P._as_matrix(self.apf.Q)))) / 2.0
+            return P.PotentialSum((P.TimeToGoAttractive(ttg.at(), ttg.speed, q),))
         attractive = self.apf.attractive_potential()
         return P.PotentialSum((attractive,) + self.obstacles + self._island_terms(attractive))
 

@@ -7,9 +7,10 @@ and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
 position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
 optimal path from a start, following -grad T) and ``plot``.
 
-Status (issue 13, in progress): the heading boat in a steady current.  The motorboat's
-and the sailboat's reductions to a sustained speed, the cache, and the uses as a
-potential, as the hybrid's terminal cost and as the OCP's guess are not built yet.
+Status (issue 13, in progress): the heading boat and the motorboat (a sustained-speed
+reduction) in a steady current; a potential (``apf.attractive = "time_to_go"``) and the
+OCP's guess.  The sailboat's reduction, a cache on disk and the hybrid's terminal cost
+are not built yet.
 """
 from __future__ import annotations
 
@@ -21,10 +22,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import ScenarioError
+from .fields import ScaledField
 from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo
-from .model import compile_model
 from .splines import spline_function
-from .vehicles import HeadingBoat
+from .vehicles import HeadingBoat, Motorboat
 
 #: cells along the longer side of the default grid
 DEFAULT_CELLS = 200
@@ -42,7 +43,7 @@ class TimeToGo:
     values: np.ndarray
     speed: float
     goal: tuple
-    model: object = field(repr=False, default=None)
+    current: object = field(repr=False, default=None)  # the CasADi Function r -> (u, v) it was solved in
     info: dict = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -74,11 +75,11 @@ class TimeToGo:
             r = ca.SX.sym("r", 2)
             g = ca.gradient(self.at()(r), r)
             a = -g / ca.sqrt(ca.sumsqr(g) + 1e-300)
-            uv = self.model.current(r, 0.0)
+            uv = self.current(r)
             self._cache["heading"] = ca.Function("velocity", [r], [uv + self.speed * a])
         f = self._cache["heading"]
         goal = np.asarray(self.goal, float)
-        umax = float(np.max(np.hypot(*[np.asarray(c) for c in self._current_grid()]))) if self.model else 0.0
+        umax = float(np.max(np.hypot(*self._current_grid())))
         dt = self.resolution / steps_per_cell / (self.speed + umax)
         t_max = t_max if t_max is not None else 10.0 * self(start[0], start[1]) + 10.0 * dt
         p, t = np.asarray(start, float), 0.0
@@ -94,7 +95,7 @@ class TimeToGo:
             ps.append(p.copy())
         # the last piece: straight to the goal in the local current (uniform-current Zermelo)
         d = goal - p
-        c = np.asarray(self.model.current(p, 0.0)).ravel()
+        c = np.asarray(self.current(p)).ravel()
         a2, b = self.speed ** 2 - c @ c, d @ c
         if a2 > 0:
             ts.append(t + (-b + math.sqrt(b * b + a2 * (d @ d))) / a2)
@@ -103,7 +104,7 @@ class TimeToGo:
 
     def _current_grid(self):
         X, Y = np.meshgrid(self.x, self.y)
-        uv = np.asarray(self.model.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()]), 0.0))
+        uv = np.asarray(self.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()])))
         return uv[0].reshape(X.shape), uv[1].reshape(X.shape)
 
     def plot(self, ax=None, start=None, levels: int = 20):
@@ -146,18 +147,55 @@ def default_bounds(scenario) -> tuple:
     return min(ax_, bx) - m, max(ax_, bx) + m, min(ay, by) - m, max(ay, by) + m
 
 
-def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7) -> TimeToGo:
-    """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
-    (default: DEFAULT_CELLS cells along the longer side) over ``bounds`` (x0, x1, y0, y1)
-    [m] (default: :func:`default_bounds`)."""
+def sustained_speed(scenario) -> float:
+    """The speed through the water [m/s] the field assumes: the heading boat's own; for
+    the motorboat, the mean speed of a rest-to-rest bang-bang crossing of the start-goal
+    distance d at full thrust a, sqrt(a d) / 2 (an approximation: the motorboat has no
+    speed bound, docs/time_to_go.md measures what it costs)."""
     vehicle = scenario.vehicle
-    if not isinstance(vehicle, HeadingBoat):
-        raise ScenarioError("the time-to-go field covers the heading boat (constant speed through the water) so "
-                            f"far, not the {vehicle.kind}", "vehicle.type", scenario.source)
-    model = compile_model(scenario, knowledge_scale=1.0)
-    if not model.steady:
+    if isinstance(vehicle, HeadingBoat):
+        return float(vehicle.speed)
+    if isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max):
+        d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
+        return 0.5 * math.sqrt(vehicle.accel_max * d)
+    raise ScenarioError("the time-to-go field covers the heading boat and the motorboat with bounded thrust so "
+                        f"far, not the {vehicle.kind}", "vehicle.type", scenario.source)
+
+
+def believed_current(scenario, knowledge_scale: float = 1.0) -> ca.Function:
+    """r -> (u, v) at t = 0: the guidance's model of the current (the planner's field, scaled)."""
+    base = scenario.planner_current if scenario.planner_current is not None else scenario.current
+    field_ = base if knowledge_scale == 1.0 else ScaledField(base, knowledge_scale)
+    r, t = ca.SX.sym("r", 2), ca.SX.sym("t")
+    uv = ca.vertcat(*field_.velocity(r[0], r[1], t))
+    if ca.depends_on(uv, t):
         raise ScenarioError("the time-to-go field is computed for a steady current; this one changes in time",
                             "stream", scenario.source)
+    return ca.Function("current", [r], [ca.substitute(uv, t, 0.0)], ["r"], ["uv"])
+
+
+def obstacle_cost(scenario, X, Y) -> np.ndarray | None:
+    """The running cost 1 + sum of the guidance obstacles' potentials at the nodes (None
+    without obstacles): with it T is the least integral of (1 + phi_obstacles) dt, a
+    value function, so the obstacles shape it without making local minima."""
+    if not scenario.obstacles:
+        return None
+    r, goal = ca.SX.sym("r", 2), ca.DM(scenario.goal)
+    phi = sum(o.value(r, goal) for o in scenario.obstacles)
+    f = ca.Function("phi_obstacles", [r], [phi]).map(X.size)
+    values = np.asarray(f(np.vstack([X.ravel(), Y.ravel()]))).reshape(X.shape)
+    return 1.0 + np.clip(np.nan_to_num(values, nan=1e6, posinf=1e6), 0.0, 1e6)
+
+
+def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7,
+               knowledge_scale: float = 1.0) -> TimeToGo:
+    """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
+    (default: DEFAULT_CELLS cells along the longer side) over ``bounds`` (x0, x1, y0, y1)
+    [m] (default: :func:`default_bounds`), in the current the guidance believes
+    (``knowledge_scale`` of the planner's field), with the scenario's guidance obstacles
+    as a running cost (:func:`obstacle_cost`) and its islands blocked."""
+    speed = sustained_speed(scenario)
+    current = believed_current(scenario, knowledge_scale)
     x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
     if not (x1 > x0 and y1 > y0):
         raise ScenarioError(f"bounds must be (x0, x1, y0, y1) with x1 > x0 and y1 > y0, got {bounds}", "bounds")
@@ -173,22 +211,24 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
         raise ScenarioError(f"the goal ({gx:g}, {gy:g}) is outside the bounds {x0:g}..{x1:g} x {y0:g}..{y1:g} m",
                             "bounds")
     X, Y = np.meshgrid(xs, ys)
-    uv = np.asarray(model.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()]), 0.0))
+    uv = np.asarray(current.map(X.size)(np.vstack([X.ravel(), Y.ravel()])))
     blocked = np.zeros(X.shape, bool)
     for island in scenario.islands:
         blocked |= np.asarray([island.contains(p) for p in zip(X.ravel(), Y.ravel())]).reshape(X.shape)
-    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), vehicle.speed, (gx, gy), blocked)
+    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), speed, (gx, gy), blocked,
+                       obstacle_cost(scenario, X, Y))
     tic = time.perf_counter()
     T, info = solve_zermelo(grid, tol=tol)
     info["solve_s"] = time.perf_counter() - tic
     T = np.where(T >= UNREACHABLE / 2, np.inf, T)
-    return TimeToGo(xs, ys, T, vehicle.speed, (gx, gy), model, info)
+    return TimeToGo(xs, ys, T, speed, (gx, gy), current, info)
 
 
-def cached_time_to_go(scenario, resolution: float | None = None, bounds=None) -> TimeToGo:
-    """:func:`time_to_go`, computed once per scenario object, resolution and bounds."""
+def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
+                      knowledge_scale: float = 1.0) -> TimeToGo:
+    """:func:`time_to_go`, computed once per scenario object, resolution, bounds and knowledge."""
     cache = scenario.__dict__.setdefault("_time_to_go", {})
-    key = (resolution, None if bounds is None else tuple(float(b) for b in bounds))
+    key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale))
     if key not in cache:
-        cache[key] = time_to_go(scenario, resolution, bounds)
+        cache[key] = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale)
     return cache[key]

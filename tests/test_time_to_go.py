@@ -102,15 +102,46 @@ def test_the_interpolant_goes_through_the_grid_values_with_a_gradient():
 
 
 def test_bad_input():
-    with pytest.raises(ScenarioError, match="heading boat") as err:
-        time_to_go(apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml"))
+    with pytest.raises(ScenarioError, match="heading boat and the motorboat") as err:
+        time_to_go(apf_ocp.load_scenario(SAILBOAT))
     assert err.value.key == "vehicle.type"
     sc = boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))
     with pytest.raises(ScenarioError, match="outside the bounds"):
         time_to_go(sc, bounds=(0.0, 5.0, 0.0, 5.0))
     with pytest.raises(ScenarioError, match="resolution"):
         time_to_go(sc, resolution=-1.0)
-    assert Motorboat  # the motorboat's reduction is issue 13's next step
+    with pytest.raises(ScenarioError, match="steady current"):
+        time_to_go(boat(apf_ocp.ExpressionField("0.1*sin(t)", "0"), (0.0, 0.0), (10.0, 10.0)))
+
+
+def test_the_local_minimum_example_converges_on_the_time_to_go_potential_without_escape():
+    path = ROOT / "problems" / "examples" / "local_minimum.toml"
+    trapped = apf_ocp.solve(apf_ocp.load_scenario(path), "apf")
+    assert trapped.status == "not_converged"  # the quadratic potential's local minimum, no escape
+    sc = apf_ocp.load_scenario(path, ["apf.attractive='time_to_go'"])
+    assert not sc.apf.escape
+    r = apf_ocp.solve(sc, "apf")
+    assert r.status == "converged" and r.counters["stalls"] == 0 and r.counters["escape_steps"] == 0
+    assert max(abs(x) for x in r.trajectory["x"]) > 5.0  # around the obstacle, not through it
+
+
+def test_in_still_water_the_time_to_go_potential_is_the_quadratic_one():
+    """V T is the distance when nothing flows, so 1/2 q (V T)^2 = 1/2 q d^2."""
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "local_minimum.toml",
+                               ["apf.attractive='time_to_go'"]).replace(obstacles=())
+    m = apf_ocp.compile_model(sc)
+    for p in ((0.0, 0.0), (30.0, 60.0), (-40.0, 120.0)):
+        d2 = (p[0] - sc.goal[0]) ** 2 + (p[1] - sc.goal[1]) ** 2
+        assert float(m.phi(p)) == pytest.approx(0.5 * 0.01 * d2, rel=0.01)
+
+
+def test_the_motorboats_sustained_speed_reduction_against_the_ocp():
+    """The motorboat has no speed bound; the field assumes the mean speed of a bang-bang
+    crossing, sqrt(a d) / 2.  Measured T(A) / OCP t_f: 1.001, 0.990, 1.024 at U_max = 0, 2, 5."""
+    for u_max in (0, 2, 5):
+        sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", [f"stream.u_max={u_max}"])
+        ratio = time_to_go(sc, resolution=2.0)(*sc.start) / apf_ocp.solve(sc, "ocp").t_f
+        assert 0.97 <= ratio <= 1.04, (u_max, ratio)
 
 
 def test_the_ocp_seeded_from_the_characteristic_path_needs_one_solve():
