@@ -26,6 +26,8 @@ SAIL_SOLVES = ("delta_v", "thesis")
 OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
 DISCRETIZATIONS = ("rk4", "thesis")
 INITIAL_GUESSES = ("auto", "line", "apf", "time_to_go")
+#: the RH NLP's cost-to-go (hybrid.terminal)
+TERMINALS = ("apf", "time_to_go")
 FORMULATIONS = ("sound", "thesis")
 #: how a law's Functions run: CasADi's virtual machine, or generated C loaded back (apf_ocp.codegen)
 BACKENDS = ("casadi", "c")
@@ -288,7 +290,10 @@ class HybridSettings:
     intermediate goal).  ``current_knowledge`` is the planner's model of the
     current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
     sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
-    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.
+    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.  ``terminal``
+    "time_to_go" replaces phi_a by the time-to-go field T (the sound formulation; heading
+    boat and motorboat): the cost-to-go T(r(t+h)) + rho/2 |r' - v_des|^2 with v_des
+    along the field's optimal ground velocity, capped to brake (docs/time_to_go.md).
     """
     horizon: float = 2.0
     step: float = 0.5
@@ -305,10 +310,12 @@ class HybridSettings:
     thesis_dv_max: float = 0.5
     qpsol: str = "qrqp"
     backend: str = "casadi"
+    terminal: str = "apf"
 
     def __post_init__(self):
         _store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
-               backend=choice(self.backend, "hybrid.backend", BACKENDS))
+               backend=choice(self.backend, "hybrid.backend", BACKENDS),
+               terminal=choice(self.terminal, "hybrid.terminal", TERMINALS))
         _store(self,
                horizon=number(self.horizon, "hybrid.horizon", positive=True, hi=1e4),
                step=number(self.step, "hybrid.step", positive=True),

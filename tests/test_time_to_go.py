@@ -152,3 +152,15 @@ def test_the_ocp_seeded_from_the_characteristic_path_needs_one_solve():
     assert len(seeded.extra["starts"]) == 1 and "characteristic" in seeded.extra["starts"][0]["guess"]
     assert seeded.t_f == pytest.approx(default.t_f, rel=1e-9)
     assert seeded.extra["starts"][0]["iterations"] <= 10  # measured 6 (the default search: 36 in three solves)
+
+
+def test_the_hybrid_can_plan_to_the_time_to_go_field():
+    """hybrid.terminal = "time_to_go" (in progress: not yet faster than the APF terminal;
+    docs/time_to_go.md has the figures): the motorboat at U_max = 2 still captures the goal."""
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml",
+                               ["stream.u_max=2", "hybrid.terminal='time_to_go'"])
+    r = apf_ocp.solve(sc, "hybrid")
+    assert r.status == "converged" and r.x_distance_from_goal <= 0.5
+    with pytest.raises(ScenarioError) as err:
+        apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='value'"])
+    assert err.value.key == "hybrid.terminal"

@@ -52,6 +52,7 @@ from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Motorboat, Sailboat
 from .apf import APFGuidance
+from .terminal import terminal_cost
 
 #: the RH update's own success test: primal violation and |grad L|_inf at the returned point
 KKT_PRIMAL_TOL = 1e-5
@@ -71,25 +72,6 @@ def solver_options(hyb) -> dict:
         return {"qpsol": hyb.qpsol, "qpsol_options": qp[hyb.qpsol]}
     # fatrop: a lower starting barrier than its default 0.1 (measured: a fifth fewer iterations, same plans)
     return {"fatrop": {"mu_init": 1e-3}}
-
-
-def desired_velocity(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
-    """v_des(r, r'): the APF direction at a speed the vehicle can brake from (SX).
-
-    a_brake is the vehicle's best deceleration along the goal direction e, net of
-    the current's own acceleration along the path q = J_U r' (crossing a shear the
-    ground velocity changes by itself): a_eff = sqrt(a^2 - |q_perp|^2) - q.e."""
-    hyb = scenario.hybrid
-    grad = model.grad_phi_goal(r, goal)
-    ng = ca.sqrt(ca.sumsqr(grad) + 1e-12)
-    d = ca.sqrt(ca.sumsqr(r - goal) + 1e-4)
-    e = (goal - r) / ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
-    q = ca.mtimes(ca.jacobian(model.planner_current(r, t), r), rdot)
-    q_perp = q - ca.dot(q, e) * e
-    a = scenario.vehicle.braking_accel(e, relaxation)
-    a_eff = ca.fmax(ca.sqrt(ca.fmax(a ** 2 - ca.sumsqr(q_perp), 0) + 1e-12) - ca.dot(q, e), 0.25 * a)
-    speed = ca.fmin(hyb.gain * ng, ca.sqrt(2 * hyb.brake_margin * ca.fmax(a_eff, 1e-3) * d))
-    return -grad / ng * speed
 
 
 class RHUpdate:
@@ -175,11 +157,7 @@ class SoundRH(RHUpdate):
             path = vehicle.path_constraints
         step = step_function(dyn, 2, "rh_step")
 
-        def cost_to_go(xN, p):  # at the horizon's end, t0 + h (t0 the last parameter)
-            r, g, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
-            v = xN[2:4] + planner.planner_current(r, tN)
-            v_des = desired_velocity(scenario, planner, r, v, g, self.relaxation, tN)
-            return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
+        cost_to_go = terminal_cost(scenario, planner, self.relaxation)
 
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
