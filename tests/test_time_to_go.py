@@ -164,3 +164,16 @@ def test_the_hybrid_can_plan_to_the_time_to_go_field():
     with pytest.raises(ScenarioError) as err:
         apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='value'"])
     assert err.value.key == "hybrid.terminal"
+
+
+@pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="no C compiler")
+def test_the_time_to_go_potential_generates_c_that_reproduces_python(tmp_path):
+    from apf_ocp import codegen
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "local_minimum.toml", ["apf.attractive='time_to_go'"])
+    r = apf_ocp.solve(sc, "apf")
+    manifest = codegen.generate(sc, "apf", tmp_path / "ttg")
+    codegen.build(manifest)
+    c = codegen.run_harness(manifest)
+    assert c["status"] == r.status == "converged"
+    assert c["t_f"] == pytest.approx(r.t_f, abs=1e-9)
+    assert c["final_state"]["x"] == pytest.approx(r.final_state["x"], abs=1e-6)
