@@ -46,10 +46,14 @@ class ZermeloGrid:
     y: np.ndarray
     u: np.ndarray
     v: np.ndarray
-    speed: float
+    speed: object  # [m/s]: a number, or a vectorized function of the heading angle [rad] (an anisotropic boat)
     goal: tuple
     blocked: np.ndarray | None = None
     cost: np.ndarray | None = None
+
+    def speed_of(self, theta):
+        """The speed through the water [m/s] at heading(s) ``theta`` [rad]."""
+        return self.speed(theta) if callable(self.speed) else self.speed + 0.0 * np.asarray(theta)
 
     def running_cost(self) -> np.ndarray:
         return np.ones(self.u.shape) if self.cost is None else np.asarray(self.cost, float)
@@ -77,8 +81,9 @@ def _candidates(T, grid, rows, cols, theta, axis):
     capped at MAX_CELLS cells of travel (a path almost along the line)."""
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     U, Vc = grid.u[rows, cols], grid.v[rows, cols]
-    gx = U + grid.speed * np.cos(theta)
-    gy = Vc + grid.speed * np.sin(theta)
+    speed = grid.speed_of(theta)
+    gx = U + speed * np.cos(theta)
+    gy = Vc + speed * np.sin(theta)
     g = np.hypot(gx, gy)
     across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -95,8 +100,9 @@ def _feet(grid, axis):
     ny, nx = grid.u.shape
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)[:, None, None]
-    gx = grid.u[None] + grid.speed * np.cos(theta)
-    gy = grid.v[None] + grid.speed * np.sin(theta)
+    speed = grid.speed_of(theta)
+    gx = grid.u[None] + speed * np.cos(theta)
+    gy = grid.v[None] + speed * np.sin(theta)
     g = np.hypot(gx, gy)
     across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -150,7 +156,8 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
     near = d <= 2.0 * h
     if not near.any():
         raise ValueError("the goal is not on the grid")
-    V, cu, cv = grid.speed, grid.u, grid.v
+    cu, cv = grid.u, grid.v
+    V = grid.speed_of(np.arctan2(grid.goal[1] - Y, grid.goal[0] - X))  # near the goal: heading at it
     a = V * V - (cu * cu + cv * cv)
     dx, dy = grid.goal[0] - X, grid.goal[1] - Y
     b = dx * cu + dy * cv

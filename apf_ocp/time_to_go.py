@@ -25,7 +25,7 @@ from .errors import ScenarioError
 from .fields import ScaledField
 from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo
 from .splines import spline_function
-from .vehicles import HeadingBoat, Motorboat
+from .vehicles import HeadingBoat, Motorboat, Sailboat
 
 #: cells along the longer side of the default grid
 DEFAULT_CELLS = 200
@@ -44,6 +44,7 @@ class TimeToGo:
     speed: float
     goal: tuple
     current: object = field(repr=False, default=None)  # the CasADi Function r -> (u, v) it was solved in
+    speed_function: object = field(repr=False, default=None)  # heading [rad] -> speed [m/s], or None: ``speed``
     info: dict = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -67,28 +68,38 @@ class TimeToGo:
         """T at one point [s] (the interpolant)."""
         return float(self.at()(ca.vertcat(float(x), float(y))))
 
-    def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None):
-        """(t, positions (n, 2)): the path from ``start`` along the optimal heading
-        a = -grad T / |grad T|, dx/dt = U + V a (RK4, a quarter cell per step), until the
-        goal is within one cell; the last step goes straight to it."""
-        if "heading" not in self._cache:
+    def velocity(self, p) -> np.ndarray:
+        """dx/dt [m/s] at p on the optimal heading: U + V(a) a with a the heading that makes
+        T fall fastest (a = -grad T / |grad T| for a boat of one speed)."""
+        if "grad" not in self._cache:
             r = ca.SX.sym("r", 2)
-            g = ca.gradient(self.at()(r), r)
-            a = -g / ca.sqrt(ca.sumsqr(g) + 1e-300)
-            uv = self.current(r)
-            self._cache["heading"] = ca.Function("velocity", [r], [uv + self.speed * a])
-        f = self._cache["heading"]
+            self._cache["grad"] = ca.Function("grad_T", [r], [ca.gradient(self.at()(r), r), self.current(r)])
+        g, uv = (np.asarray(v).ravel() for v in self._cache["grad"](p))
+        if self.speed_function is None:
+            return uv - self.speed * g / (np.linalg.norm(g) + 1e-300)
+        theta = np.linspace(0.0, 2 * math.pi, 720, endpoint=False)
+        V = self.speed_function(theta)
+        k = int(np.argmin(V * (g[0] * np.cos(theta) + g[1] * np.sin(theta))))
+        return uv + V[k] * np.array([math.cos(theta[k]), math.sin(theta[k])])
+
+    def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None):
+        """(t, positions (n, 2)): the path from ``start`` on the optimal heading
+        (:meth:`velocity`; RK4, a quarter cell per step), until the goal is within one
+        cell; the last step goes straight to it."""
         goal = np.asarray(self.goal, float)
         umax = float(np.max(np.hypot(*self._current_grid())))
-        dt = self.resolution / steps_per_cell / (self.speed + umax)
+        vmax = self.speed if self.speed_function is None else float(np.max(self.speed_function(
+            np.linspace(0.0, 2 * math.pi, 360))))
+        dt = self.resolution / steps_per_cell / (vmax + umax)
         t_max = t_max if t_max is not None else 10.0 * self(start[0], start[1]) + 10.0 * dt
         p, t = np.asarray(start, float), 0.0
         ts, ps = [0.0], [p.copy()]
+        f = self.velocity
         while t < t_max and np.linalg.norm(p - goal) > self.resolution:
-            k1 = np.asarray(f(p)).ravel()
-            k2 = np.asarray(f(p + 0.5 * dt * k1)).ravel()
-            k3 = np.asarray(f(p + 0.5 * dt * k2)).ravel()
-            k4 = np.asarray(f(p + dt * k3)).ravel()
+            k1 = f(p)
+            k2 = f(p + 0.5 * dt * k1)
+            k3 = f(p + 0.5 * dt * k2)
+            k4 = f(p + dt * k3)
             p = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             t += dt
             ts.append(t)
@@ -96,7 +107,8 @@ class TimeToGo:
         # the last piece: straight to the goal in the local current (uniform-current Zermelo)
         d = goal - p
         c = np.asarray(self.current(p)).ravel()
-        a2, b = self.speed ** 2 - c @ c, d @ c
+        V = self.speed if self.speed_function is None else float(self.speed_function(math.atan2(d[1], d[0])))
+        a2, b = V ** 2 - c @ c, d @ c
         if a2 > 0:
             ts.append(t + (-b + math.sqrt(b * b + a2 * (d @ d))) / a2)
             ps.append(goal.copy())
@@ -147,19 +159,34 @@ def default_bounds(scenario) -> tuple:
     return min(ax_, bx) - m, max(ax_, bx) + m, min(ay, by) - m, max(ay, by) + m
 
 
-def sustained_speed(scenario) -> float:
-    """The speed through the water [m/s] the field assumes: the heading boat's own; for
-    the motorboat, the mean speed of a rest-to-rest bang-bang crossing of the start-goal
-    distance d at full thrust a, sqrt(a d) / 2 (an approximation: the motorboat has no
-    speed bound, docs/time_to_go.md measures what it costs)."""
+def sustained_speed(scenario):
+    """(V, V(heading) or None): the speed through the water [m/s] the field assumes.
+
+    - the heading boat: its own speed;
+    - the motorboat: the mean speed of a rest-to-rest bang-bang crossing of the
+      start-goal distance d at full thrust a, sqrt(a d) / 2;
+    - the sailboat: the same with a(heading) its best acceleration along the heading,
+      from the push circle (radius R = W/2 about c = W/2 (cos beta, sin beta)) and the
+      drag D along -y: R + c . e + D max(0, -e_y); V is then its value from the start
+      towards the goal.
+    Approximations (these boats have no speed bound): docs/time_to_go.md measures them."""
     vehicle = scenario.vehicle
+    d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
     if isinstance(vehicle, HeadingBoat):
-        return float(vehicle.speed)
+        return float(vehicle.speed), None
     if isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max):
-        d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
-        return 0.5 * math.sqrt(vehicle.accel_max * d)
-    raise ScenarioError("the time-to-go field covers the heading boat and the motorboat with bounded thrust so "
-                        f"far, not the {vehicle.kind}", "vehicle.type", scenario.source)
+        return 0.5 * math.sqrt(vehicle.accel_max * d), None
+    if isinstance(vehicle, Sailboat) and scenario.wind is not None and scenario.wind.speed > 0:
+        W, beta, D = scenario.wind.speed, scenario.wind.direction, vehicle.drag_max
+
+        def speed(theta):
+            theta = np.asarray(theta, float)
+            accel = 0.5 * W * (1.0 + np.cos(theta - beta)) + D * np.maximum(0.0, -np.sin(theta))
+            return 0.5 * np.sqrt(np.maximum(accel, 0.0) * d)
+        heading = math.atan2(scenario.goal[1] - scenario.start[1], scenario.goal[0] - scenario.start[0])
+        return float(speed(heading)), speed
+    raise ScenarioError("the time-to-go field covers the heading boat, the motorboat with bounded thrust and the "
+                        f"sailboat in wind, not this {vehicle.kind}", "vehicle.type", scenario.source)
 
 
 def believed_current(scenario, knowledge_scale: float = 1.0) -> ca.Function:
@@ -194,7 +221,7 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     [m] (default: :func:`default_bounds`), in the current the guidance believes
     (``knowledge_scale`` of the planner's field), with the scenario's guidance obstacles
     as a running cost (:func:`obstacle_cost`) and its islands blocked."""
-    speed = sustained_speed(scenario)
+    speed, speed_function = sustained_speed(scenario)
     current = believed_current(scenario, knowledge_scale)
     x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
     if not (x1 > x0 and y1 > y0):
@@ -215,13 +242,13 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     blocked = np.zeros(X.shape, bool)
     for island in scenario.islands:
         blocked |= np.asarray([island.contains(p) for p in zip(X.ravel(), Y.ravel())]).reshape(X.shape)
-    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), speed, (gx, gy), blocked,
-                       obstacle_cost(scenario, X, Y))
+    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), speed_function or speed,
+                       (gx, gy), blocked, obstacle_cost(scenario, X, Y))
     tic = time.perf_counter()
     T, info = solve_zermelo(grid, tol=tol)
     info["solve_s"] = time.perf_counter() - tic
     T = np.where(T >= UNREACHABLE / 2, np.inf, T)
-    return TimeToGo(xs, ys, T, speed, (gx, gy), current, info)
+    return TimeToGo(xs, ys, T, speed, (gx, gy), current=current, speed_function=speed_function, info=info)
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,

@@ -102,8 +102,9 @@ def test_the_interpolant_goes_through_the_grid_values_with_a_gradient():
 
 
 def test_bad_input():
-    with pytest.raises(ScenarioError, match="heading boat and the motorboat") as err:
-        time_to_go(apf_ocp.load_scenario(SAILBOAT))
+    with pytest.raises(ScenarioError, match="covers the heading boat, the motorboat") as err:
+        from apf_ocp.vehicles import KinematicSailboat
+        time_to_go(apf_ocp.load_scenario(SAILBOAT).replace(vehicle=KinematicSailboat()))
     assert err.value.key == "vehicle.type"
     sc = boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))
     with pytest.raises(ScenarioError, match="outside the bounds"):
@@ -133,6 +134,20 @@ def test_in_still_water_the_time_to_go_potential_is_the_quadratic_one():
     for p in ((0.0, 0.0), (30.0, 60.0), (-40.0, 120.0)):
         d2 = (p[0] - sc.goal[0]) ** 2 + (p[1] - sc.goal[1]) ** 2
         assert float(m.phi(p)) == pytest.approx(0.5 * 0.01 * d2, rel=0.01)
+
+
+def test_the_sailboats_speed_is_its_best_acceleration_along_the_heading():
+    """V(heading) = sqrt(a d) / 2 with a the push circle's extent along the heading plus the
+    drag's along -y: R (1 + cos(th - beta)) + D max(0, -sin th) (Eq. 3.7, A.1)."""
+    from apf_ocp.time_to_go import sustained_speed
+    sc = apf_ocp.load_scenario(SAILBOAT)
+    V, speed = sustained_speed(sc)
+    d = math.hypot(40.0, 200.0)
+    beta = math.radians(130.0)
+    for th in (beta, beta + math.pi, -math.pi / 2, 0.3):
+        a = 5.0 * (1 + math.cos(th - beta)) + 2.0 * max(0.0, -math.sin(th))
+        assert float(speed(th)) == pytest.approx(0.5 * math.sqrt(a * d), rel=1e-12)
+    assert V == pytest.approx(float(speed(math.atan2(200.0, 40.0))))
 
 
 def test_the_motorboats_sustained_speed_reduction_against_the_ocp():
