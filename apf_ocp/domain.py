@@ -36,6 +36,8 @@ def left_grids(grids, positions, times) -> tuple[int, str]:
     P = np.asarray(positions, float)
     T = np.broadcast_to(np.asarray(times, float), (P.shape[1],))
     for k in range(P.shape[1]):
+        if not np.all(np.isfinite(P[:, k])):  # a diverging state is the divergence rule's, not the grid's
+            continue
         for g in stopping(grids):
             off = g.outside_of(P[0, k], P[1, k], T[k])
             if off:

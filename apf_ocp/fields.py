@@ -178,13 +178,15 @@ class ScaledField(Field):
 
 
 def takes_time(function) -> bool:
-    """Whether a user's callable takes a third argument, the time t."""
+    """Whether a user's callable takes a third argument, the time t: three parameters
+    without defaults."""
     try:
         params = inspect.signature(function).parameters.values()
     except (TypeError, ValueError):  # a builtin without a signature: (x, y)
         return False
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    return len(positional) >= 3 or any(p.kind is p.VAR_POSITIONAL for p in params)
+    required = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+                and p.default is p.empty]  # (x, y, u_max=2.0) is steady; so is f(*args), e.g. a casadi.Function
+    return len(required) >= 3
 
 
 @dataclass(frozen=True)

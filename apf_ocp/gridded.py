@@ -278,10 +278,11 @@ def read_grid(path, *, key="stream.data", variables=None, dims=None, interpolati
         ts = coordinate(t_dim, TIME_UNITS, "time") if t_dim else None
     if ts is not None:
         ts = ts - ts[0] - float(time_offset)
-    # a coordinate stored descending (latitude-like) is flipped with its data
-    for axis, coord in ((-1, xs), (-2, ys)):
-        if len(coord) > 1 and coord[0] > coord[-1]:
-            arrays = [np.flip(a, axis=axis) for a in arrays]
-    xs, ys = np.sort(xs), np.sort(ys)
+    # a coordinate stored strictly descending (latitude-like) is flipped with its data; any other
+    # order is left as it is, for GridField to reject
+    if len(xs) > 1 and np.all(np.diff(xs) < 0):
+        xs, arrays = xs[::-1], [np.flip(a, axis=-1) for a in arrays]
+    if len(ys) > 1 and np.all(np.diff(ys) < 0):
+        ys, arrays = ys[::-1], [np.flip(a, axis=-2) for a in arrays]
     return GridField(xs, ys, arrays[0], arrays[1], ts, method=interpolation, outside=outside, label=label, key=key)
 

@@ -59,17 +59,24 @@ class ZermeloGrid:
         return np.ones(self.u.shape) if self.cost is None else np.asarray(self.cost, float)
 
 
+def _blend(t00, t10, t01, t11, sx, sy):
+    """Bilinear blend of four corner values (an UNREACHABLE corner makes a huge value,
+    which the sweeps' minimum discards, or :func:`solve_zermelo` marks as unreachable)."""
+    value = (1 - sx) * ((1 - sy) * t00 + sy * t01) + sx * ((1 - sy) * t10 + sy * t11)
+    return np.minimum(value, UNREACHABLE)
+
+
 def _interpolate(T, x0, y0, hx, hy, px, py):
     """Bilinear interpolation of T (ny, nx) at the points (px, py); UNREACHABLE off the grid."""
     ny, nx = T.shape
     fx, fy = (px - x0) / hx, (py - y0) / hy
-    inside = (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    inside = np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    fx, fy = np.where(inside, fx, 0.0), np.where(inside, fy, 0.0)
     i = np.clip(np.floor(fx).astype(int), 0, nx - 2)
     j = np.clip(np.floor(fy).astype(int), 0, ny - 2)
     sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
-    value = ((1 - sx) * (1 - sy) * T[j, i] + sx * (1 - sy) * T[j, i + 1]
-             + (1 - sx) * sy * T[j + 1, i] + sx * sy * T[j + 1, i + 1])
-    return np.where(inside, np.minimum(value, UNREACHABLE), UNREACHABLE)
+    value = _blend(T[j, i], T[j, i + 1], T[j + 1, i], T[j + 1, i + 1], sx, sy)
+    return np.where(inside, value, UNREACHABLE)
 
 
 def _candidates(T, grid, rows, cols, theta, axis):
@@ -110,7 +117,8 @@ def _feet(grid, axis):
     X, Y = np.meshgrid(grid.x, grid.y)
     fx = (X[None] + tau * gx - grid.x[0]) / hx
     fy = (Y[None] + tau * gy - grid.y[0]) / hy
-    valid = (g > 1e-9) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    valid = (g > 1e-9) & np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    fx, fy = np.where(valid, fx, 0.0), np.where(valid, fy, 0.0)  # a heading at rest over ground: no NaN stencil
     i = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
     j = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
     sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
@@ -122,8 +130,8 @@ def _gather(Tf, feet, sel):
     """tau + T(foot) for the HEADINGS headings at the nodes ``sel`` (an index into (ny, nx))."""
     c, sx, sy = feet["corner"][sel], feet["sx"][sel], feet["sy"][sel]
     nx = feet["nx"]
-    value = ((1 - sx) * ((1 - sy) * Tf[c] + sy * Tf[c + nx]) + sx * ((1 - sy) * Tf[c + 1] + sy * Tf[c + nx + 1]))
-    return feet["tau"][sel] + np.minimum(value, UNREACHABLE)
+    value = _blend(Tf[c], Tf[c + 1], Tf[c + nx], Tf[c + nx + 1], sx, sy)
+    return feet["tau"][sel] + value
 
 
 def _update(T, grid, feet, sel, rows, cols, axis, fixed):
@@ -144,6 +152,24 @@ def _update(T, grid, feet, sel, rows, cols, axis, fixed):
     return np.where(fixed[rows, cols], T[rows, cols], new)
 
 
+def _uniform_time(grid, X, Y):
+    """The least positive root T of |d - c T| = V T (the goal d away, the local current c
+    taken as uniform): (V^2 - |c|^2) T^2 + 2 (d . c) T - |d|^2 = 0.  With a current faster
+    than the boat (a < 0) the goal is reachable downstream (d . c > 0, disc >= 0), at the
+    smaller root; UNREACHABLE otherwise."""
+    cu, cv = grid.u, grid.v
+    V = grid.speed_of(np.arctan2(grid.goal[1] - Y, grid.goal[0] - X))  # near the goal: heading at it
+    a = V * V - (cu * cu + cv * cv)
+    dx, dy = grid.goal[0] - X, grid.goal[1] - Y
+    b, d2 = dx * cu + dy * cv, dx * dx + dy * dy
+    disc = b * b + a * d2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.where(np.abs(a) > 1e-12, (-b + np.sqrt(np.maximum(disc, 0.0))) / a,
+                        np.where(b > 0, d2 / (2 * np.maximum(b, 1e-300)), UNREACHABLE))
+    ok = (disc >= 0) & np.isfinite(root) & (root >= 0) & ((a > 1e-12) | (b > 0))
+    return np.where(ok, root, UNREACHABLE)
+
+
 def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
     """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change"}: see the module docstring."""
     grid = replace(grid, cost=grid.running_cost())  # one array, not one per line update
@@ -156,20 +182,18 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
     near = d <= 2.0 * h
     if not near.any():
         raise ValueError("the goal is not on the grid")
-    cu, cv = grid.u, grid.v
-    V = grid.speed_of(np.arctan2(grid.goal[1] - Y, grid.goal[0] - X))  # near the goal: heading at it
-    a = V * V - (cu * cu + cv * cv)
-    dx, dy = grid.goal[0] - X, grid.goal[1] - Y
-    b = dx * cu + dy * cv
-    with np.errstate(invalid="ignore", divide="ignore"):
-        exact = np.where(a > 1e-12, (-b + np.sqrt(np.maximum(b * b + a * (dx * dx + dy * dy), 0.0))) / a,
-                         UNREACHABLE)
-    T[near] = (exact * grid.running_cost())[near]
-    fixed = near.copy()
+    exact = _uniform_time(grid, X, Y)
+    T[near] = np.where(exact < UNREACHABLE / 2, exact * grid.running_cost(), UNREACHABLE)[near]
+    fixed = near & (T < UNREACHABLE / 2)  # a seed that cannot reach the goal straight may still reach it round
     blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
     fixed |= blocked
     T[blocked] = UNREACHABLE
     ny, nx = X.shape
+    # a time above this is a blend with the UNREACHABLE placeholder, not a time: a path 20 box
+    # diagonals long at the boat's slowest speed
+    slowest = float(np.min(grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))))
+    cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(slowest, 1e-3 * float(np.max(
+        grid.speed_of(np.linspace(0.0, 2 * math.pi, 73)))))
     change, sweeps = math.inf, 0
     orders = [("row", range(ny)), ("row", range(ny - 1, -1, -1)), ("col", range(nx)), ("col", range(nx - 1, -1, -1))]
     feet = {"row": _feet(grid, 0), "col": _feet(grid, 1)}
@@ -199,11 +223,13 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
                     changed["row"][rows[moved]] = clock
                     changed["col"][cols[moved]] = clock
         sweeps += 1
-        reach = T < UNREACHABLE / 2
-        if np.any(reach & (before >= UNREACHABLE / 2)):  # the front still moves
+        reach = T < cutoff
+        if np.any(reach & (before >= cutoff)):  # the front still moves
             change = math.inf
         else:
             change = float(np.max(np.abs(T[reach] - before[reach]))) if reach.any() else 0.0
         if change <= tol * (1.0 + float(np.max(T[reach], initial=0.0))):
             break
-    return T, {"sweeps": sweeps, "change": change}
+    T = np.where(T < cutoff, T, UNREACHABLE)
+    return T, {"sweeps": sweeps, "change": change, "converged": change <= tol * (1.0 + float(
+        np.max(T[T < cutoff], initial=0.0)))}

@@ -143,7 +143,7 @@ def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     sc, N = problem.scenario, problem.nodes
     if problem.relaxation is not None or sc.vehicle.kind != "heading_boat":
         raise ScenarioError("the time-to-go guess covers the heading boat so far", "ocp.initial_guess", sc.source)
-    ttg = cached_time_to_go(sc)
+    ttg = cached_time_to_go(sc, knowledge_scale=problem.settings.knowledge_scale)
     t, path = ttg.characteristic_path(sc.start)
     T = float(t[-1])
     tn = np.linspace(0.0, T, N + 1)

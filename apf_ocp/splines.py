@@ -30,7 +30,7 @@ def spline_function(name: str, grid, components, method: str = "bspline") -> ca.
     parts = ca.MX.zeros(0, 1)
     if nonzero and method == "bspline":
         padded = [pad_axis(axis) for axis in grid]
-        coeffs = np.stack([spline_coefficients(padded, pad_values(components[i])) for i in nonzero])
+        coeffs = np.stack([spline_coefficients(padded, pad_values(components[i], grid)) for i in nonzero])
         knots = [list(not_a_knot(axis)) for axis in padded]
         parts = ca.bspline(point, ca.DM(coeffs.ravel(order="F")), knots, [DEGREE] * len(grid), len(nonzero), {})
     elif nonzero:
@@ -63,19 +63,20 @@ def _extrapolate(points, values, at):
     return out
 
 
-def pad_values(values, pad: int = PAD) -> np.ndarray:
-    """The samples continued past each end of every axis by the cubic through its last
-    four points (so the padded spline matches the data's end behaviour, C2 across the border)."""
+def pad_values(values, grid, pad: int = PAD) -> np.ndarray:
+    """The samples continued past each end of every axis of ``grid`` by the cubic through
+    its last four points, at the padded coordinates of :func:`pad_axis` (so the padded
+    spline matches the data's end behaviour, C2 across the border)."""
     v = np.asarray(values, float)
-    for axis in range(v.ndim):
+    for axis, points in enumerate(grid):
         w = np.moveaxis(v, axis, 0)
-        n, idx = w.shape[0], np.arange(w.shape[0], dtype=float)
-        k = min(4, n)
-        if k < 4:  # too short for a cubic (a single time): repeat the end
+        a = np.asarray(points, float)
+        if len(a) < 4:  # too short for a cubic: repeat the end
             lo, hi = np.repeat(w[:1], pad, 0), np.repeat(w[-1:], pad, 0)
         else:
-            lo = np.stack([_extrapolate(idx[:4], w[:4], -j) for j in range(pad, 0, -1)])
-            hi = np.stack([_extrapolate(idx[-4:], w[-4:], n - 1 + j) for j in range(1, pad + 1)])
+            padded = pad_axis(a, pad)
+            lo = np.stack([_extrapolate(a[:4], w[:4], at) for at in padded[:pad]])
+            hi = np.stack([_extrapolate(a[-4:], w[-4:], at) for at in padded[-pad:]])
         v = np.moveaxis(np.concatenate([lo, w, hi]), 0, axis)
     return v
 

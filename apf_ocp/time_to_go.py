@@ -21,8 +21,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .domain import stopping
 from .errors import ScenarioError
 from .fields import ScaledField
+from .gridded import grid_fields
 from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo
 from .splines import spline_function
 from .vehicles import HeadingBoat, Motorboat, Sailboat
@@ -61,7 +63,12 @@ class TimeToGo:
             values = np.where(finite, self.values, cap).T  # axes (x, y)
             spline = spline_function("time_to_go", [self.x, self.y], [values])
             r = ca.SX.sym("r", 2)
-            self._cache["at"] = ca.Function("T", [r], [spline(r)], ["r"], ["T"])
+            # off the box the spline is 0 (the goal's value): continue T from the border instead,
+            # at the boat's speed, so T keeps rising away from the goal
+            inside = ca.vertcat(ca.fmin(ca.fmax(r[0], float(self.x[0])), float(self.x[-1])),
+                                ca.fmin(ca.fmax(r[1], float(self.y[0])), float(self.y[-1])))
+            beyond = ca.sqrt(ca.sumsqr(r - inside) + 1e-12) - 1e-6
+            self._cache["at"] = ca.Function("T", [r], [spline(inside) + beyond / self.speed], ["r"], ["T"])
         return self._cache["at"]
 
     def __call__(self, x, y) -> float:
@@ -176,6 +183,9 @@ def sustained_speed(scenario):
         return float(vehicle.speed), None
     if isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max):
         return 0.5 * math.sqrt(vehicle.accel_max * d), None
+    if isinstance(vehicle, Sailboat) and scenario.wind is not None and scenario.wind.varies:
+        raise ScenarioError("the time-to-go field assumes a steady, uniform wind; this one varies", "wind",
+                            scenario.source)
     if isinstance(vehicle, Sailboat) and scenario.wind is not None and scenario.wind.speed > 0:
         W, beta, D = scenario.wind.speed, scenario.wind.direction, vehicle.drag_max
 
@@ -197,7 +207,7 @@ def believed_current(scenario, knowledge_scale: float = 1.0) -> ca.Function:
     uv = ca.vertcat(*field_.velocity(r[0], r[1], t))
     if ca.depends_on(uv, t):
         raise ScenarioError("the time-to-go field is computed for a steady current; this one changes in time",
-                            "stream", scenario.source)
+                            "planner.stream" if scenario.planner_current is not None else "stream", scenario.source)
     return ca.Function("current", [r], [ca.substitute(uv, t, 0.0)], ["r"], ["uv"])
 
 
@@ -224,6 +234,12 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     speed, speed_function = sustained_speed(scenario)
     current = believed_current(scenario, knowledge_scale)
     x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
+    for g in stopping(grid_fields(scenario.planner_current or scenario.current)):  # off the data the current is 0
+        if bounds is None:
+            x0, x1, y0, y1 = max(x0, g.x[0]), min(x1, g.x[-1]), max(y0, g.y[0]), min(y1, g.y[-1])
+        elif x0 < g.x[0] or x1 > g.x[-1] or y0 < g.y[0] or y1 > g.y[-1]:
+            raise ScenarioError(f"bounds {x0:g}..{x1:g} x {y0:g}..{y1:g} m reach past the gridded data "
+                                f"{g.label}: {g.describe_extent()}", "bounds")
     if not (x1 > x0 and y1 > y0):
         raise ScenarioError(f"bounds must be (x0, x1, y0, y1) with x1 > x0 and y1 > y0, got {bounds}", "bounds")
     h = max(x1 - x0, y1 - y0) / DEFAULT_CELLS if resolution is None else float(resolution)
@@ -247,6 +263,9 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     tic = time.perf_counter()
     T, info = solve_zermelo(grid, tol=tol)
     info["solve_s"] = time.perf_counter() - tic
+    if not info["converged"]:
+        raise ScenarioError(f"the time-to-go sweeps did not settle in {info['sweeps']} sweeps (last change "
+                            f"{info['change']:.3g} s): try another resolution", "resolution", scenario.source)
     T = np.where(T >= UNREACHABLE / 2, np.inf, T)
     return TimeToGo(xs, ys, T, speed, (gx, gy), current=current, speed_function=speed_function, info=info)
 

@@ -322,3 +322,31 @@ def test_the_sailboat_hybrid_in_a_varying_wind_is_bad_input():
     with pytest.raises(ScenarioError, match="steady, uniform wind") as err:
         apf_ocp.solve(sc, "hybrid")
     assert err.value.key == "wind"
+
+
+def test_review_findings_on_callables_coordinates_hashes_and_divergence(tmp_path):
+    """A callable (x, y, k=2) stays steady and a casadi.Function current still works; a
+    non-monotonic coordinate is rejected; a linear field on a stretched axis is reproduced;
+    two forecasts that differ hash differently; a NaN state is not 'off the grid'."""
+    from apf_ocp.codegen.manifest import export_hash, CodegenSettings
+    from apf_ocp.domain import left_grids
+    r = ca.SX.sym("r", 2)
+    for current in (lambda x, y, k=2.0: (k * 0.1 + 0.0 * x, 0.0 * y),
+                    ca.Function("c", [r[0], r[1]], [0.2 + 0.0 * r[0], 0.0 * r[1]])):
+        m = apf_ocp.compile_model(uniform_scenario(current))
+        assert m.steady and float(m.current([1.0, 2.0], 5.0)[0]) == pytest.approx(0.2)
+    xs = np.array([0.0, 10.0, 20.0, 40.0, 30.0, 50.0])
+    ds = xr.Dataset({"u": (("y", "x"), np.ones((4, 6))), "v": (("y", "x"), np.zeros((4, 6)))},
+                    coords={"y": np.arange(4.0), "x": xs})
+    ds.to_netcdf(tmp_path / "zigzag.nc", engine="scipy")
+    with pytest.raises(ScenarioError, match="strictly increasing"):
+        read_grid(tmp_path / "zigzag.nc")
+    stretched = np.array([0.0, 1.0, 2.0, 4.0, 8.0, 16.0])
+    Y, X = np.meshgrid(np.arange(5.0), stretched, indexing="ij")
+    g = GridField(stretched, np.arange(5.0), X.copy(), 0 * X)
+    assert float(g.velocity(12.0, 2.0, 0.0)[0]) == pytest.approx(12.0, abs=1e-9)
+    base = uniform_scenario(F.ExpressionField("0.1", "0")).replace(apf=apf_ocp.APFSettings(current_knowledge="full"))
+    a, b = (base.replace(planner_current=lambda x, y, s=s: (s + 0.0 * x, 0.0 * y)) for s in (0.5, -3.0))
+    assert export_hash(a, "apf", CodegenSettings()) != export_hash(b, "apf", CodegenSettings())
+    grid = GridField(np.linspace(0, 10, 5), np.linspace(0, 10, 5), np.ones((5, 5)), np.zeros((5, 5)))
+    assert left_grids([grid], np.array([[np.nan, 5.0], [2.0, 5.0]]), [0.0, 0.0]) == (-1, "")

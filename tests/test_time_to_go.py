@@ -192,3 +192,29 @@ def test_the_time_to_go_potential_generates_c_that_reproduces_python(tmp_path):
     assert c["status"] == r.status == "converged"
     assert c["t_f"] == pytest.approx(r.t_f, abs=1e-9)
     assert c["final_state"]["x"] == pytest.approx(r.final_state["x"], abs=1e-6)
+
+
+def test_currents_faster_than_the_boat_and_headings_at_rest_over_ground():
+    """A 1 m/s boat in a 1.5 m/s current reaches a goal downstream in |d| / (V + U) = 4 s; a
+    heading whose ground velocity is exactly zero leaves no NaN; nodes that cannot reach the goal
+    are inf, not blends with the solver's placeholder (review of issue 13)."""
+    finish = apf_ocp.Mission(finish="goal")
+    fast = apf_ocp.Scenario(name="fast", current=apf_ocp.Uniform(1.5, 0.0), vehicle=HeadingBoat(speed=1.0),
+                            start=(0.0, 0.0), goal=(10.0, 0.0), mission=finish)
+    ttg = time_to_go(fast, resolution=0.5)
+    assert ttg(0.0, 0.0) == pytest.approx(4.0, abs=1e-9)
+    assert np.isinf(ttg.values[:, ttg.x > 10.5 + 1e-9]).all()  # downstream of the goal: no way back up
+    still = apf_ocp.Scenario(name="rest", current=lambda x, y: (-0.1 * y, 0.0 * x), vehicle=HeadingBoat(speed=1.0),
+                             start=(0.0, 0.0), goal=(5.0, 20.0), mission=finish)
+    assert not np.isnan(time_to_go(still, resolution=0.5).values).any()
+    strong = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["stream.u_max=10"])
+    values = time_to_go(strong, resolution=2.0).values
+    assert np.isinf(values).any() and values[np.isfinite(values)].max() < 300.0
+
+
+def test_the_field_goes_on_rising_outside_its_box():
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "local_minimum.toml")
+    ttg = time_to_go(sc)
+    edge, beyond = ttg(0.0, ttg.y[0]), ttg(0.0, ttg.y[0] - 10.0)
+    assert beyond == pytest.approx(edge + 10.0 / ttg.speed, rel=1e-6)
+    assert ttg(ttg.x[-1] + 10.0, 50.0) > ttg(ttg.x[-1], 50.0)

@@ -18,6 +18,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..version import __version__
+from ..gridded import grid_fields
 from ..model import compile_model
 
 TEMPLATES = Path(__file__).with_name("templates")
@@ -133,8 +134,11 @@ def scenario_fingerprint(scenario) -> dict:
     """The resolved scenario as data, with the traced current and potential."""
     model = compile_model(scenario)
     r, t = ca.SX.sym("r", 2), ca.SX.sym("t")
-    current = "grid" if model.grids else str(model.current(r, t))  # a grid's values are in its digest
-    return {"scenario": _tree(scenario), "current": current, "phi": str(model.phi(r))}
+    # a current as traced (a callable counts by what it computes); a grid's values are in its digest
+    traced = {name: ("grid" if grid_fields(f) else str(fn(r, t)))
+              for name, f, fn in (("current", scenario.current, model.current),
+                                  ("planner_current", scenario.planner_current, model.planner_current))}
+    return {"scenario": _tree(scenario), **traced, "phi": str(model.phi(r))}
 
 
 def export_hash(scenario, method: str, settings: CodegenSettings) -> str:

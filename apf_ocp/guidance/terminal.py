@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..errors import ScenarioError
 from ..time_to_go import cached_time_to_go
 
 
@@ -46,6 +47,10 @@ def terminal_cost(scenario, planner, relaxation=None):
     """``cost(x_N, p)`` for :class:`~apf_ocp.transcription.MultipleShooting`, p = [x, goal,
     t0]: the cost-to-go at the horizon's end t0 + h (see the module docstring)."""
     hyb, nx = scenario.hybrid, planner.nx
+    if hyb.terminal == "time_to_go" and scenario.vehicle.sails:
+        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat so far (the sailboat plans in '
+                            "push space, and its field's speed depends on the heading)", "hybrid.terminal",
+                            scenario.source)
     field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale) if hyb.terminal == "time_to_go" else None
 
     def cost(xN, p):
