@@ -191,9 +191,8 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
     ny, nx = X.shape
     # a time above this is a blend with the UNREACHABLE placeholder, not a time: a path 20 box
     # diagonals long at the boat's slowest speed
-    slowest = float(np.min(grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))))
-    cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(slowest, 1e-3 * float(np.max(
-        grid.speed_of(np.linspace(0.0, 2 * math.pi, 73)))))
+    speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
+    cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(float(np.min(speeds)), 1e-3 * float(np.max(speeds)))
     change, sweeps = math.inf, 0
     orders = [("row", range(ny)), ("row", range(ny - 1, -1, -1)), ("col", range(nx)), ("col", range(nx - 1, -1, -1))]
     feet = {"row": _feet(grid, 0), "col": _feet(grid, 1)}

@@ -256,8 +256,8 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     X, Y = np.meshgrid(xs, ys)
     uv = np.asarray(current.map(X.size)(np.vstack([X.ravel(), Y.ravel()])))
     blocked = np.zeros(X.shape, bool)
-    for island in scenario.islands:
-        blocked |= np.asarray([island.contains(p) for p in zip(X.ravel(), Y.ravel())]).reshape(X.shape)
+    for island in scenario.islands:  # Island.level on the whole grid at once: < 1 inside
+        blocked |= island.level(np.stack([X, Y], axis=-1)) < 1.0
     grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), speed_function or speed,
                        (gx, gy), blocked, obstacle_cost(scenario, X, Y))
     tic = time.perf_counter()
