@@ -138,18 +138,40 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
 
 def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     """(w, label): the time-to-go field's characteristic path from the start (see
-    :mod:`apf_ocp.time_to_go`), resampled onto the OCP grid; the heading of each interval
-    is that of the velocity through the water there, and T the path's time."""
+    :mod:`apf_ocp.time_to_go`), resampled onto the OCP grid.
+
+    - The heading boat: in the path's own time; the heading of each interval is that
+      of the velocity through the water there, and T the path's time.
+    - Vehicles with a velocity state (their field is a speed reduction, so its times are
+      not theirs): the path's geometry, travelled rest to rest in the heuristic time
+      (``ocp.t_f_guess`` or the vehicle's), velocities through the water from it, and the
+      default controls (the middle of a relaxed problem's set)."""
     sc, N = problem.scenario, problem.nodes
-    if problem.relaxation is not None or sc.vehicle.kind != "heading_boat":
-        raise ScenarioError("the time-to-go guess covers the heading boat so far", "ocp.initial_guess", sc.source)
+    if sc.vehicle.kind != "heading_boat" and not sc.vehicle.has_velocity_state:
+        raise ScenarioError(f"the time-to-go guess does not cover the {sc.vehicle.kind}", "ocp.initial_guess",
+                            sc.source)
     ttg = cached_time_to_go(sc, knowledge_scale=problem.settings.knowledge_scale)
     t, path = ttg.characteristic_path(sc.start)
+    label = f"time-to-go characteristic (T = {float(t[-1]):.4f} s, {ttg.resolution:g} m grid)"
+    if sc.vehicle.has_velocity_state:
+        T = time_guess(problem)
+        arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+        s = np.linspace(0.0, 1.0, N + 1)
+        along = (3 * s ** 2 - 2 * s ** 3) * arc[-1]  # rest to rest, as line_guess
+        states = np.zeros((N + 1, len(sc.vehicle.states)))
+        states[:, 0], states[:, 1] = np.interp(along, arc, path[:, 0]), np.interp(along, arc, path[:, 1])
+        tangent = np.gradient(states[:, :2], axis=0)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-300
+        ground = tangent * (6.0 * s * (1.0 - s) / T * arc[-1])[:, None]
+        current = np.asarray(problem.planner.planner_current(states[:, :2].T, 0.0)).T
+        states[:, 2:4] = ground - current
+        states[0], states[-1] = initial_state(sc), goal_state(sc)
+        controls = np.broadcast_to(default_controls(problem), (N, problem.nlp.nu))
+        return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), label + f", in {T:.3g} s"
     T = float(t[-1])
     tn = np.linspace(0.0, T, N + 1)
     states = np.column_stack([np.interp(tn, t, path[:, 0]), np.interp(tn, t, path[:, 1])])
     current = np.asarray(problem.planner.planner_current(states[:-1].T, 0.0)).T
     water = np.diff(states, axis=0) / (T / N) - current
     controls = np.arctan2(water[:, 1], water[:, 0])[:, None]
-    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), (
-        f"time-to-go characteristic (T = {T:.4f} s, {ttg.resolution:g} m grid)")
+    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), label

@@ -200,8 +200,9 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
       guess; more starts are solved on a coarse grid and the ``REFINE`` best
       coarse optima are refined on the full grid.
     - "apf": the APF rollout, resampled onto the grid, seeds one solve.
-    - "time_to_go": the characteristic path of the time-to-go field (the heading boat),
-      resampled onto the grid, seeds one solve.
+    - "time_to_go": the characteristic path of the time-to-go field, resampled onto the
+      grid, seeds one solve (the heading boat, the motorboat); a sailboat's path seeds one
+      relaxed solve, whose optimum seeds the original, as "relaxed" does.
     """
     p = problem.parameters()
     if w0 is not None:
@@ -219,6 +220,17 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         if sol.success or not best.success:
             return sol, sols
         how, n = "line", max(n, 2)  # the mapped seed failed: fall back to multi-start
+    sc = problem.scenario
+    if how == "time_to_go" and sc.vehicle.has_velocity_state and sc.vehicle.relaxation(sc.wind) is not None:
+        # the field is a speed reduction for these: its path, not its times, seeds the relaxed OCP
+        relaxed = relaxed_problem(problem)
+        guess, label = time_to_go_guess(relaxed)
+        best = relaxed.nlp.solve(p, guess)
+        best.extra["guess"] = f"relaxed: {label}"
+        controls = sc.vehicle.relaxation(sc.wind).to_controls(best.controls)
+        sol = problem.nlp.solve(p, problem.nlp.pack(best.states, controls, best.t_f), seeded=True)
+        sol.extra["guess"] = f"from the relaxed optimum (t_f {best.t_f:.4f}) seeded by the {label}"
+        return sol, [best, sol]
     if how in ("apf", "time_to_go"):
         guess, label = (apf_guess(problem), "APF rollout") if how == "apf" else time_to_go_guess(problem)
         sol = problem.nlp.solve(p, guess)

@@ -7,10 +7,11 @@ and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
 position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
 optimal path from a start, following -grad T) and ``plot``.
 
-Status (issue 13, in progress): the heading boat and the motorboat (a sustained-speed
-reduction) in a steady current; a potential (``apf.attractive = "time_to_go"``) and the
-OCP's guess.  The sailboat's reduction, a cache on disk and the hybrid's terminal cost
-are not built yet.
+Status (issue 13, in progress): the heading boat, the motorboat (a sustained-speed
+reduction) and the sailboat (a heading-dependent one, 45% short of its OCP) in a steady
+current; a potential (``apf.attractive = "time_to_go"``), the OCP's guess, and the
+motorboat hybrid's terminal cost (apf_ocp/guidance/terminal.py).  A sailboat reduction
+that matches its OCP and a cache on disk are not built yet.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .domain import stopping
+from .checks import number
 from .errors import ScenarioError
 from .fields import ScaledField
 from .gridded import grid_fields
@@ -225,13 +227,17 @@ def obstacle_cost(scenario, X, Y) -> np.ndarray | None:
 
 
 def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7,
-               knowledge_scale: float = 1.0) -> TimeToGo:
+               knowledge_scale: float = 1.0, speed: float | None = None) -> TimeToGo:
     """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
     (default: DEFAULT_CELLS cells along the longer side) over ``bounds`` (x0, x1, y0, y1)
     [m] (default: :func:`default_bounds`), in the current the guidance believes
     (``knowledge_scale`` of the planner's field), with the scenario's guidance obstacles
-    as a running cost (:func:`obstacle_cost`) and its islands blocked."""
-    speed, speed_function = sustained_speed(scenario)
+    as a running cost (:func:`obstacle_cost`) and its islands blocked.  ``speed``
+    [m/s] replaces the vehicle's :func:`sustained_speed` (one speed, every heading)."""
+    if speed is None:
+        speed, speed_function = sustained_speed(scenario)
+    else:
+        speed, speed_function = number(speed, "speed", positive=True), None
     current = believed_current(scenario, knowledge_scale)
     x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
     for g in stopping(grid_fields(scenario.planner_current or scenario.current)):  # off the data the current is 0
@@ -271,10 +277,11 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
-                      knowledge_scale: float = 1.0) -> TimeToGo:
-    """:func:`time_to_go`, computed once per scenario object, resolution, bounds and knowledge."""
+                      knowledge_scale: float = 1.0, speed: float | None = None) -> TimeToGo:
+    """:func:`time_to_go`, computed once per scenario object, resolution, bounds, knowledge and speed."""
     cache = scenario.__dict__.setdefault("_time_to_go", {})
-    key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale))
+    key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale),
+           None if speed is None else float(speed))
     if key not in cache:
-        cache[key] = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale)
+        cache[key] = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale, speed=speed)
     return cache[key]

@@ -77,14 +77,15 @@ class MultipleShooting:
     ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
     ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
-    indices in ``free_terminal``.  Parameters p = [x_start, x_goal, extra..., t0]
+    indices in ``free_terminal``; ``terminal_path(x_N, p)`` adds inequalities g <= 0
+    on the last state.  Parameters p = [x_start, x_goal, extra..., t0]
     (t0 [s] the absolute time of the first node; 0 unless the fields change in time).
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
-                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX"):
+                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX", terminal_path=None):
         if terminal not in ("fixed", "free"):
             raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         tic = time.perf_counter()
@@ -116,6 +117,7 @@ class MultipleShooting:
         else:
             stage = step(z_sym, u_sym, self.fixed_time / N, t_sym)
         stage_fn = ca.Function("stage", [z_sym, u_sym, t_sym], [stage])
+        self.stage_fn = stage_fn
         state_path_fn = None
         if state_path is not None:
             dt_sym = z_sym[nx] / N if self.fixed_time is None else self.fixed_time / N
@@ -163,6 +165,9 @@ class MultipleShooting:
         if terminal == "fixed":
             pinned = [i for i in range(nx) if i not in set(free_terminal)]
             add_g(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]), [0.0] * len(pinned), [0.0] * len(pinned))
+        if terminal_path is not None:
+            gN = terminal_path(xN, p)
+            add_g(gN, [-math.inf] * gN.numel(), [0.0] * gN.numel())
         T = Z[0][nx] if self.fixed_time is None else self.fixed_time
         cost = Z[0][nx] if self.fixed_time is None else 0
         if terminal_cost is not None:
@@ -236,11 +241,33 @@ class MultipleShooting:
         ig += list(range(self._g_stage[-1].stop, self.ng))
         return iw, ilw, ig
 
-    def shift(self, w, lam_w, lam_g, n: int):
+    def shift(self, w, lam_w, lam_g, n: int, t0=None):
         """The primal and both duals shifted by ``n`` intervals (NumPy arrays or
-        CasADi symbols alike), for a receding-horizon warm start."""
+        CasADi symbols alike), for a receding-horizon warm start.  With ``t0`` (the
+        new plan's start time [s]) the last n states are re-simulated from the
+        shifted ones with the repeated last control, so the tail has no defects
+        (repeating the last state leaves gaps of a few metres, which the solver
+        spends iterations closing)."""
         iw, ilw, ig = self.shift_indices(n)
-        return w[iw], lam_w[ilw], lam_g[ig]
+        w_new = w[iw]
+        if t0 is not None and n > 0:
+            w_new = self._rolled_tail(w_new, n, t0)
+        return w_new, lam_w[ilw], lam_g[ig]
+
+    def _rolled_tail(self, w, n: int, t0):
+        N, numeric = self.N, isinstance(w, np.ndarray)
+        z = [w[self._z_index[k].start:self._z_index[k].stop] for k in range(N + 1)]
+        u = [w[self._u_index[k].start:self._u_index[k].stop] for k in range(N)]
+        for k in range(max(N - n, 0), N):
+            T = self.fixed_time if self.fixed_time is not None else z[k][self.nx]
+            zk = self.stage_fn(z[k], u[k], t0 + k * T / N)
+            z[k + 1] = np.asarray(zk).ravel() if numeric else zk
+        parts = []
+        for k in range(N + 1):
+            parts.append(z[k])
+            if k < N:
+                parts.append(u[k])
+        return np.concatenate(parts) if numeric else ca.vertcat(*parts)
 
     def with_initial_state(self, w, x0):
         """w with x_0 replaced by ``x0`` (NumPy or CasADi)."""

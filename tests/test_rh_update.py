@@ -93,6 +93,31 @@ def test_shift_moves_whole_stages_and_acts_alike_on_numbers_and_symbols(n):
         np.testing.assert_array_equal(np.asarray(got).ravel(), want)
 
 
+@pytest.mark.parametrize("n", [1, 3])
+def test_a_shift_with_a_start_time_resimulates_the_tail_without_defects(n):
+    """shift(..., t0): the first N - n stages are the plan's, the last n states follow
+    from the stage Function with the repeated last control, so every gap row is zero."""
+    nlp = small_nlp(fixed_time=2.0)
+    p = np.array([0.0, 0.0, 1.0, 0.0, 0.0])
+    sol = nlp.solve(p, nlp.pack(np.zeros((6, 2)), np.zeros((5, 1))))
+    plain, _, _ = nlp.shift(sol.w, sol.lam_w, sol.lam_g, n)
+    rolled, _, _ = nlp.shift(sol.w, sol.lam_w, sol.lam_g, n, t0=0.0)
+    s_plain, c_plain, _ = nlp.unpack(plain)
+    s_rolled, c_rolled, _ = nlp.unpack(rolled)
+    N = nlp.N
+    np.testing.assert_array_equal(s_rolled[:N - n + 1], s_plain[:N - n + 1])
+    np.testing.assert_array_equal(c_rolled, c_plain)
+    for k in range(N):
+        nxt = np.asarray(nlp.stage_fn(s_rolled[k], c_rolled[k], 0.0)).ravel()
+        if k >= N - n:
+            np.testing.assert_allclose(s_rolled[k + 1], nxt, atol=1e-12)
+    gap_plain = np.linalg.norm(s_plain[N] - np.asarray(nlp.stage_fn(s_plain[N - 1], c_plain[N - 1], 0.0)).ravel())
+    assert gap_plain > 1e-3  # repeating the last state leaves a gap; the roll-out closes it
+    W = ca.MX.sym("w", nlp.nw)
+    f = ca.Function("rolled", [W], [nlp.shift(W, W, ca.MX.sym("g", nlp.ng), n, t0=0.0)[0]])
+    np.testing.assert_allclose(np.asarray(f(sol.w)).ravel(), rolled, atol=1e-12)
+
+
 def test_kkt_function_vanishes_at_a_solution_and_not_elsewhere():
     nlp = small_nlp(fixed_time=2.0)
     p = np.array([0.0, 0.0, 1.0, 0.0, 0.0])  # [x_start, x_goal, t0]
@@ -136,7 +161,7 @@ def test_warm_update_shifts_inside_the_function():
     first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
     x1 = first.states[sc.hybrid.applied] + np.array([0.01, -0.02, 0.001, 0.0])  # the measured state differs
     out = rh.function(x1, first.w, first.lam_w, first.lam_g, 1, 0.0)
-    ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, sc.hybrid.applied)
+    ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, sc.hybrid.applied, t0=0.0)
     ref = rh.nlp.solve(rh.parameters(x1), rh.nlp.with_initial_state(ws, x1), lws, lgs, warm=True)
     assert ref.success and int(out[5]) == 1
     np.testing.assert_allclose(np.asarray(out[2]).ravel(), ref.w, rtol=0, atol=1e-9)

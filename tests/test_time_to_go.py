@@ -3,6 +3,7 @@ against closed-form and quadrature references and against the minimum-time OCP, 
 first-order convergence, its interpolant and its characteristic path."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -169,13 +170,58 @@ def test_the_ocp_seeded_from_the_characteristic_path_needs_one_solve():
     assert seeded.extra["starts"][0]["iterations"] <= 10  # measured 6 (the default search: 36 in three solves)
 
 
-def test_the_hybrid_can_plan_to_the_time_to_go_field():
-    """hybrid.terminal = "time_to_go" (in progress: not yet faster than the APF terminal;
-    docs/time_to_go.md has the figures): the motorboat at U_max = 2 still captures the goal."""
-    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml",
-                               ["stream.u_max=2", "hybrid.terminal='time_to_go'"])
+def test_the_sailboat_ocp_seeded_from_the_characteristic_reaches_the_table_3_1_optimum():
+    """ocp.initial_guess = "time_to_go" on the Table 3.1 sailboat at N = 30: the path seeds one
+    relaxed solve, whose optimum seeds the original: the best-known 17.0164 s.  (The same
+    path seeding the original directly ends in local optima of 17.20-17.46 s.)"""
+    sc = apf_ocp.load_scenario(SAILBOAT, ["ocp.nodes=30", "ocp.initial_guess='time_to_go'"])
+    r = apf_ocp.solve(sc, "ocp")
+    assert r.status == "converged"
+    assert r.t_f == pytest.approx(17.0164, abs=5e-5)
+    starts = r.extra["starts"]
+    assert len(starts) == 2 and "characteristic" in starts[0]["guess"] and starts[0]["guess"].startswith("relaxed")
+    motor = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["ocp.initial_guess='time_to_go'"])
+    seeded, default = apf_ocp.solve(motor, "ocp"), apf_ocp.solve(motor.replace(ocp=apf_ocp.OCPSettings()), "ocp")
+    assert len(seeded.extra["starts"]) == 1 and seeded.t_f == pytest.approx(default.t_f, rel=1e-7)
+
+
+@pytest.mark.parametrize("u_max", [0, 10])
+def test_the_hybrid_on_the_time_to_go_terminal_is_within_5_percent_of_the_ocp(u_max):
+    """hybrid.terminal = "time_to_go" on the Table 3.4 motorboat: the goal captured (finish
+    line, x within 1 m, at most 0.5 m/s) within 1.05 x the OCP's t_f, where the APF
+    terminal takes 1.06-1.12 x.  Measured t_f/OCP 1.015 and 1.029 (docs/time_to_go.md)."""
+    path = ROOT / "problems" / "thesis" / "motorboat.toml"
+    sc = apf_ocp.load_scenario(path, [f"stream.u_max={u_max}", "hybrid.terminal='time_to_go'"])
+    ocp = apf_ocp.solve(sc, "ocp")
     r = apf_ocp.solve(sc, "hybrid")
-    assert r.status == "converged" and r.x_distance_from_goal <= 0.5
+    assert ocp.status == "converged" and r.status == "converged"
+    assert r.x_distance_from_goal <= 1.0 and r.final_speed <= 0.5
+    assert r.t_f <= 1.05 * ocp.t_f, (r.t_f, ocp.t_f)
+    apf = apf_ocp.solve(sc.replace(hybrid=dataclasses.replace(sc.hybrid, terminal="apf")), "hybrid")
+    assert r.t_f < apf.t_f
+
+
+def test_the_terminal_time_is_the_bang_bang_time_of_the_double_integrator():
+    """t = (2 sqrt(a d + s^2/2) - s)/a: accelerating to v_peak = sqrt(a d + s^2/2), then
+    braking to rest, covers exactly d (checked by integrating the two arcs)."""
+    from apf_ocp.guidance.terminal import double_integrator_time
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a, d = rng.uniform(0.2, 3.0), rng.uniform(0.5, 300.0)
+        s = rng.uniform(-1.0, 1.0) * math.sqrt(2 * a * d)
+        t = float(double_integrator_time(d, s, a))
+        peak = math.sqrt(a * d + s * s / 2)
+        t_up, t_down = (peak - s) / a, peak / a
+        assert t == pytest.approx(t_up + t_down, rel=1e-9)
+        covered = s * t_up + a * t_up ** 2 / 2 + peak * t_down - a * t_down ** 2 / 2
+        assert covered == pytest.approx(d, rel=1e-6)
+    assert float(double_integrator_time(100.0, 0.0, 1.0)) == pytest.approx(20.0, rel=1e-9)  # 2 sqrt(d/a)
+
+
+def test_the_time_to_go_terminal_refuses_the_sailboat_and_unknown_terminals():
+    with pytest.raises(ScenarioError) as err:
+        apf_ocp.solve(apf_ocp.load_scenario(SAILBOAT, ["hybrid.terminal='time_to_go'"]), "hybrid")
+    assert err.value.key == "hybrid.terminal"
     with pytest.raises(ScenarioError) as err:
         apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='value'"])
     assert err.value.key == "hybrid.terminal"

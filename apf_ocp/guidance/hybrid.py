@@ -52,7 +52,7 @@ from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Motorboat, Sailboat
 from .apf import APFGuidance
-from .terminal import terminal_cost
+from .terminal import terminal_constraints, terminal_cost
 
 #: the RH update's own success test: primal violation and |grad L|_inf at the returned point
 KKT_PRIMAL_TOL = 1e-5
@@ -169,6 +169,7 @@ class SoundRH(RHUpdate):
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=path_constraints(scenario.islands, step),
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
+                                    terminal_path=terminal_constraints(scenario, planner, self.relaxation),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
@@ -193,7 +194,7 @@ class SoundRH(RHUpdate):
         goal = ca.DM(list(self.scenario.goal) + [0.0] * (nx - 2))
         p = ca.vertcat(x, goal, t)
         bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-        w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n)
+        w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n, t0=t)
 
         def cold():  # from the APF's rollout: the update needs no guess from outside
             return nlp.solver(x0=self.guess(x, t), **bounds)

@@ -1,22 +1,47 @@
 """The RH NLP's cost-to-go at the horizon's end (``hybrid.terminal``), the sound
-formulation's: the APF potential phi_a, or the time-to-go field T, each with a term
-that asks the velocity at the horizon's end to be one the vehicle can still brake from.
+formulation's, and the constraints that come with it.
 
-- "apf": phi_a(r) + rho/2 |r' - v_des|^2, v_des along -grad phi (Eq. 4.1 + velocity);
-- "time_to_go": T(r) + rho/2 |r' - v_des|^2, v_des along the field's optimal ground
-  velocity U + V a, a = -grad T / |grad T|.  T is the time left after the horizon,
-  so the NLP minimises the whole time to the goal: a receding horizon with a
-  value-function terminal cost (docs/time_to_go.md).
+- "apf": phi_a(r) + rho/2 |r' - v_des|^2, v_des along -grad phi at a speed the
+  vehicle can still brake from, sqrt(2 eta a_brake d) (Eq. 4.1 + velocity).
+- "time_to_go" (motorboat): the time the vehicle still needs from the horizon's end,
+  from the time-to-go field T and the state's velocity, so that the NLP minimises the
+  whole time to the goal (a receding horizon with a value-function terminal cost):
 
-In both, the speed of v_des is capped at sqrt(2 eta a_brake d): what the vehicle can
-still brake from at distance d.
+  * d = V T(r), the distance T stands for [m] (exactly |r - g| in still water);
+  * s = -V grad T . r', the speed at which that distance closes [m/s];
+  * t_line = (2 sqrt(a d + s^2/2) - s) / a, the bang-bang time to come to rest at
+    distance d closing at s (the double integrator's minimum time, exact while the
+    vehicle can still stop, s^2 <= 2 a d);
+  * t_side = (1 + sqrt 2) |v_perp| / a, the time to null and undo the water velocity
+    across the field's heading, and the cost sqrt(t_line^2 + t_side^2);
+  * near the goal (within GOAL_BLEND field cells) d, s and the heading blend into the
+    straight line to the goal, where the field's gradient is undefined;
+  * terminal constraints: the state at the horizon's end can still stop before the goal
+    (s |s| <= 2 a d, and |r'|^2 <= 2 a d near it) and before either bank, at
+    TIME_TO_GO_BRAKE of the braking acceleration a.
+
+  V is the field's speed, the motorboat's TERMINAL_SPEED_FACTOR sqrt(a D) for D the
+  start-goal distance (the bang-bang crossing peaks at sqrt(a D); its mean over time is
+  half that).  docs/time_to_go.md has the measurements behind the constants.
 """
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 
 from ..errors import ScenarioError
 from ..time_to_go import cached_time_to_go
+from ..vehicles import Motorboat
+
+#: the time-to-go terminal's braking, as a fraction of the vehicle's (measured on the Table 3.4
+#: motorboat: 0.85 arrives too fast at U_max = 10, 0.75 costs 1% of t_f)
+TIME_TO_GO_BRAKE = 0.8
+#: the field's speed for the terminal, times sqrt(a D) (measured: 0.5 fails at U_max = 5 and 10;
+#: 2/3, the crossing's mean speed over distance, gives t_f/OCP 1.037 at U_max = 10, 0.75 gives 1.029)
+TERMINAL_SPEED_FACTOR = 0.75
+#: the radius, in field cells, of the blend into the straight line near the goal
+GOAL_BLEND = 3.0
 
 
 def braking_speed(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
@@ -43,27 +68,90 @@ def desired_velocity(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
     return -grad / ng * speed
 
 
+def double_integrator_time(distance, closing, accel):
+    """(2 sqrt(a d + s^2/2) - s) / a [s]: the minimum time to come to rest at ``distance``
+    d [m] ahead, closing at ``closing`` s [m/s], with |acceleration| <= ``accel`` a [m/s^2]
+    on a line (accelerate, then brake).  Exact while s^2 <= 2 a d or s <= 0; beyond, an
+    under-estimate (the terminal constraints keep the NLP out of there)."""
+    d = ca.fmax(distance, 0)
+    return (2 * ca.sqrt(accel * d + closing ** 2 / 2 + 1e-9) - closing) / accel
+
+
+def terminal_speed(scenario) -> float:
+    """V [m/s] of the time-to-go terminal's field (module docstring)."""
+    vehicle = scenario.vehicle
+    if not isinstance(vehicle, Motorboat) or not math.isfinite(vehicle.accel_max):
+        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat with bounded thrust so far (the '
+                            "sailboat plans in push space, and its field's speed depends on the heading)",
+                            "hybrid.terminal", scenario.source)
+    d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
+    return TERMINAL_SPEED_FACTOR * math.sqrt(vehicle.accel_max * d)
+
+
+class _TimeToGoTerms:
+    """The terminal state's distance, closing speed and heading from the field (SX)."""
+
+    def __init__(self, scenario, planner, relaxation):
+        hyb = scenario.hybrid
+        self.scenario, self.planner, self.relaxation, self.nx = scenario, planner, relaxation, planner.nx
+        self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario))
+        self.cell = float(self.field.x[1] - self.field.x[0])
+
+    def __call__(self, xN, p):
+        nx, field, hyb = self.nx, self.field, self.scenario.hybrid
+        r, goal, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
+        ground = xN[2:4] + self.planner.planner_current(r, tN)
+        T = field.at()(r)
+        grad = ca.gradient(T, r)
+        heading = -grad / ca.sqrt(ca.sumsqr(grad) + 1e-12)
+        rho = ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
+        line = (goal - r) / rho
+        blend = ca.exp(-(rho / (GOAL_BLEND * self.cell)) ** 2)
+        distance = blend * rho + (1 - blend) * field.speed * T
+        closing = blend * ca.dot(line, ground) + (1 - blend) * (-field.speed * ca.dot(grad, ground))
+        n = blend * line + (1 - blend) * heading
+        n = n / ca.sqrt(ca.sumsqr(n) + 1e-12)
+        accel = self.scenario.vehicle.braking_accel(n, self.relaxation) * TIME_TO_GO_BRAKE
+        return dict(r=r, ground=ground, water=xN[2:4], distance=distance, closing=closing, heading=n,
+                    blend=blend, accel=accel)
+
+
 def terminal_cost(scenario, planner, relaxation=None):
     """``cost(x_N, p)`` for :class:`~apf_ocp.transcription.MultipleShooting`, p = [x, goal,
     t0]: the cost-to-go at the horizon's end t0 + h (see the module docstring)."""
     hyb, nx = scenario.hybrid, planner.nx
-    if hyb.terminal == "time_to_go" and scenario.vehicle.sails:
-        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat so far (the sailboat plans in '
-                            "push space, and its field's speed depends on the heading)", "hybrid.terminal",
-                            scenario.source)
-    field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale) if hyb.terminal == "time_to_go" else None
+    if hyb.terminal == "time_to_go":
+        terms = _TimeToGoTerms(scenario, planner, relaxation)
+
+        def time_left(xN, p):
+            q = terms(xN, p)
+            a, water, n = q["accel"], q["water"], q["heading"]
+            across = water - ca.dot(water, n) * n
+            sideways = (1 + math.sqrt(2)) * ca.sqrt(ca.sumsqr(across) + 1e-6) / a
+            return ca.sqrt(double_integrator_time(q["distance"], q["closing"], a) ** 2 + sideways ** 2)
+        return time_left
 
     def cost(xN, p):
         r, g, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
-        current = planner.planner_current(r, tN)
-        v = xN[2:4] + current
-        if field is None:
-            v_des = desired_velocity(scenario, planner, r, v, g, relaxation, tN)
-            return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
-        T = field.at()(r)
-        grad = ca.gradient(T, r)
-        ground = current - field.speed * grad / ca.sqrt(ca.sumsqr(grad) + 1e-12)
-        speed = ca.sqrt(ca.sumsqr(ground) + 1e-12)
-        v_des = ground / speed * ca.fmin(speed, braking_speed(scenario, planner, r, v, g, relaxation, tN))
-        return T + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
+        v = xN[2:4] + planner.planner_current(r, tN)
+        v_des = desired_velocity(scenario, planner, r, v, g, relaxation, tN)
+        return planner.phi_goal(r, g) + 0.5 * hyb.velocity_weight * ca.sumsqr(v - v_des)
     return cost
+
+
+def terminal_constraints(scenario, planner, relaxation=None):
+    """``g(x_N, p) <= 0`` for the time-to-go terminal (module docstring), else None."""
+    if scenario.hybrid.terminal != "time_to_go":
+        return None
+    terms = _TimeToGoTerms(scenario, planner, relaxation)
+
+    def g(xN, p):
+        q = terms(xN, p)
+        a, d, s, r, v = q["accel"], q["distance"], q["closing"], q["r"], q["ground"]
+        rows = [s * ca.sqrt(s ** 2 + 1e-4) - 2 * a * d,          # it can stop before the goal
+                q["blend"] * (ca.sumsqr(v) - 2 * a * d)]         # ... in every direction near it
+        if scenario.width is not None:                           # ... and before either bank
+            vy = v[1] * ca.sqrt(v[1] ** 2 + 1e-4)
+            rows += [vy - 2 * a * (scenario.width - r[1]), -vy - 2 * a * r[1]]
+        return ca.vertcat(*rows)
+    return g
