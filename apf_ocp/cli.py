@@ -70,6 +70,20 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--run", action="store_true", help="build and run the harness; print its JSON")
     c.add_argument("--cc", default="cc", help="C compiler (default cc)")
     c.add_argument("--cflags", default=None, help='compiler flags (default "-O2"; -O1 for very large files)')
+    w = sub.add_parser("sweep", help="a study's cases (grid x random draws x methods) on Dask, resumable",
+                       epilog="docs/sweeps.md: the study file, executors, resume and kill -9, results.jsonl")
+    w.add_argument("study", help="study TOML file")
+    w.add_argument("--out", required=True, metavar="DIR", help="results folder (the same DIR resumes)")
+    w.add_argument("--executor", default="local", help="local (a Dask LocalCluster, default), dask (--scheduler) "
+                                                        "or serial (this process, no Dask)")
+    w.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (--executor dask)")
+    w.add_argument("--workers", type=int, default=None, metavar="N", help="local worker processes (default: cores)")
+    w.add_argument("--retry-failed", action="store_true", help="rerun the cases recorded with an error")
+    w.add_argument("--save-results", action="store_true", help="also keep each case's Result JSON in DIR/results/")
+    w.add_argument("--quick", action="store_true", help="the study's [quick] variant")
+    w.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
+    sr = sub.add_parser("sweep-report", help="a sweep's summary.md, figures and results.parquet")
+    sr.add_argument("dir", metavar="DIR", help="the folder of apf-ocp sweep --out")
     r = sub.add_parser("reproduce", help="every thesis table beside ours, in DIR/report.md")
     r.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out)")
     r.add_argument("--quick", action="store_true", help="the fast variant (CI): fewer repeats and cases")
@@ -249,6 +263,36 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import load_study, run_sweep
+
+    _check_output_folder(args.out, "--out")
+    study = load_study(args.study, quick=args.quick)
+    s = run_sweep(study, args.out, executor=args.executor, scheduler=args.scheduler, workers=args.workers,
+                  retry_failed=args.retry_failed, keep_results=args.save_results, quiet=args.quiet,
+                  log=None if args.quiet else _log)
+    if not args.quiet:
+        _log(f"ran {s['ran']} case(s) in {s['wall_s']:.1f} s ({s['throughput']:.2f}/s), skipped {s['skipped']}, "
+             f"{s['errors']} error(s); {s['recorded']} of {s['cases']} recorded")
+        for method, statuses in sorted(s["by_method"].items()):
+            _log(f"  {method}: " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
+    print(os.path.join(args.out, "results.jsonl"))
+    if s.get("interrupted"):
+        return EXIT_INTERRUPTED
+    return EXIT_OK if s["recorded"] == s["cases"] else EXIT_NOT_CONVERGED
+
+
+def cmd_sweep_report(args) -> int:
+    from .sweep import sweep_report
+
+    if not os.path.isdir(args.dir):
+        raise ScenarioError("is not a folder", "DIR", args.dir)
+    _probe(args.dir, "DIR", args.dir)
+    for path in sweep_report(args.dir, log=_log).values():
+        print(path)
+    return EXIT_OK
+
+
 def cmd_codegen(args) -> int:
     import json
     from . import codegen
@@ -280,7 +324,8 @@ def cmd_codegen(args) -> int:
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        commands = {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen}
+        commands = {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen,
+                    "sweep": cmd_sweep, "sweep-report": cmd_sweep_report}
         return commands[args.command](args)
     except SystemExit as stop:  # --help, --version
         return stop.code if isinstance(stop.code, int) else EXIT_OK

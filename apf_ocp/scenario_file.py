@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import re
 from typing import Any
 
 try:  # Python 3.11+
@@ -198,23 +199,49 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
+def _key_parts(key: str) -> list:
+    """``"stream.sandbars[0].x"`` -> ["stream", "sandbars", 0, "x"]: dotted names, each
+    optionally followed by list indices."""
+    parts = []
+    for name in key.split("."):
+        m = re.fullmatch(r"([^\[\]]+)((?:\[\d+\])*)", name.strip())
+        if m is None:
+            raise ScenarioError(f"bad key {key!r} (expected dotted names, each optionally with [index])", key,
+                                "--set")
+        parts.append(m.group(1))
+        parts += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return parts
+
+
 def apply_overrides(data: dict, overrides) -> dict:
     """Apply dotted-key overrides to a TOML-shaped dict (a copy); values are
     validated later with the rest of the scenario.  ``overrides`` is a mapping
-    or a list of ``"KEY=VALUE"`` strings."""
+    or a list of ``"KEY=VALUE"`` strings; a key may index into arrays,
+    ``mission.start[0]`` or ``stream.sandbars[1].x``."""
     data = copy.deepcopy(data)
     items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in overrides)
     for key, value in items:
-        parts = key.split(".")
+        parts = _key_parts(key)
         node = data
-        for depth, part in enumerate(parts[:-1]):
-            child = node.get(part)
+        for depth, part in enumerate(parts):
+            where = key if depth == len(parts) - 1 else ".".join(str(p) for p in parts[:depth + 1])
+            if isinstance(part, int):
+                if not isinstance(node, list) or part >= len(node):
+                    size = f"an array of {len(node)}" if isinstance(node, list) else "not an array"
+                    raise ScenarioError(f"index {part} is out of range ({size})", key, "--set")
+            elif not isinstance(node, dict):
+                raise ScenarioError(f"{where} is not inside a table", key, "--set")
+            if depth == len(parts) - 1:
+                node[part] = value
+                break
+            child = node[part] if isinstance(part, int) else node.get(part)
             if child is None:
-                child = node[part] = {}
-            if not isinstance(child, dict):
-                raise ScenarioError(f"{'.'.join(parts[:depth + 1])} is not a table", key, "--set")
+                child = node[part] = {} if isinstance(parts[depth + 1], str) else None
+                if child is None:
+                    raise ScenarioError(f"{where} is not an array", key, "--set")
+            if not isinstance(child, (dict, list)):
+                raise ScenarioError(f"{where} is not a table or an array", key, "--set")
             node = child
-        node[parts[-1]] = value
     return data
 
 

@@ -262,11 +262,7 @@ class MultipleShooting:
             T = self.fixed_time if self.fixed_time is not None else z[k][self.nx]
             zk = self.stage_fn(z[k], u[k], t0 + k * T / N)
             z[k + 1] = np.asarray(zk).ravel() if numeric else zk
-        parts = []
-        for k in range(N + 1):
-            parts.append(z[k])
-            if k < N:
-                parts.append(u[k])
+        parts = [piece for k in range(N + 1) for piece in ([z[k], u[k]] if k < N else [z[k]])]
         return np.concatenate(parts) if numeric else ca.vertcat(*parts)
 
     def with_initial_state(self, w, x0):

@@ -11,15 +11,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
 
-from ..version import __version__
+from ..fingerprint import plain, tree
 from ..gridded import grid_fields
 from ..model import compile_model
+from ..version import __version__
 
 TEMPLATES = Path(__file__).with_name("templates")
 MANIFEST = "manifest.json"
@@ -70,7 +70,7 @@ class Manifest:
         return d
 
     def write(self) -> None:
-        text = json.dumps(self.to_dict(), indent=2, default=_plain)
+        text = json.dumps(self.to_dict(), indent=2, default=plain)
         tmp = self.out_dir / (MANIFEST + ".tmp")
         tmp.write_text(text + "\n")
         tmp.replace(self.out_dir / MANIFEST)
@@ -100,36 +100,6 @@ class Manifest:
         return all((self.out_dir / f).is_file() for f in self.files)
 
 
-def _plain(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    if isinstance(value, (tuple, set)):
-        return list(value)
-    if isinstance(value, Path):
-        return str(value)
-    return repr(value)
-
-
-def _tree(obj):
-    """A JSON-able description of a scenario part (dataclasses by their fields)."""
-    if callable(getattr(obj, "fingerprint", None)):  # gridded data: its grid and a digest of its values
-        return {"type": type(obj).__name__, **obj.fingerprint()}
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {"type": type(obj).__name__,
-                **{f.name: _tree(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name != "source"}}
-    if isinstance(obj, (list, tuple)):
-        return [_tree(v) for v in obj]
-    if isinstance(obj, dict):
-        return {str(k): _tree(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
-    if isinstance(obj, float):
-        return repr(obj)
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    if callable(obj):
-        return f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', type(obj).__name__)}"
-    return f"{type(obj).__name__}"
-
-
 def scenario_fingerprint(scenario) -> dict:
     """The resolved scenario as data, with the traced current and potential."""
     model = compile_model(scenario)
@@ -138,7 +108,7 @@ def scenario_fingerprint(scenario) -> dict:
     traced = {name: ("grid" if grid_fields(f) else str(fn(r, t)))
               for name, f, fn in (("current", scenario.current, model.current),
                                   ("planner_current", scenario.planner_current, model.planner_current))}
-    return {"scenario": _tree(scenario), **traced, "phi": str(model.phi(r))}
+    return {"scenario": tree(scenario), **traced, "phi": str(model.phi(r))}
 
 
 def export_hash(scenario, method: str, settings: CodegenSettings) -> str:
@@ -150,5 +120,5 @@ def export_hash(scenario, method: str, settings: CodegenSettings) -> str:
     payload = {"scenario": scenario_fingerprint(scenario), "method": method,
                "settings": {k: v for k, v in dataclasses.asdict(settings).items() if k not in ("cc", "cflags")},
                "casadi": ca.__version__, "apf_ocp": __version__, "templates": templates, "code": own}
-    text = json.dumps(payload, sort_keys=True, default=_plain)
+    text = json.dumps(payload, sort_keys=True, default=plain)
     return hashlib.sha256(text.encode()).hexdigest()
