@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import time
 
+from .cli_solve import cmd_plot, cmd_solve
+from .cli_support import _check_output_folder, _check_output_path, _log, _probe, _progress  # noqa: F401
 from .errors import ScenarioError, caused_by_interrupt
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,16 +35,27 @@ def _parser() -> argparse.ArgumentParser:
                        "converged, 2 bad input, 130 interrupted.")
     p.add_argument("--version", action="version", version=f"apf-ocp {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    s = sub.add_parser("solve", help=f"run one method ({methods}) on a scenario file",
-                       epilog=f"methods: {methods}")
+    s = sub.add_parser("solve", help=f"run one method or several ({methods}) on a scenario file",
+                       epilog=f"methods: {methods}. Several (--method apf,ocp): one table, one figure, and --json "
+                              "holds a JSON array of their results.")
     s.add_argument("scenario", help="scenario TOML file")
-    s.add_argument("--method", default="apf", metavar="METHOD",
-                   help=f"guidance method, one of {methods} (default: apf)")
+    s.add_argument("--method", default="apf", metavar="METHOD[,METHOD...]",
+                   help=f"guidance method(s), comma-separated, from {methods} (default: apf)")
     s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (dotted, e.g. stream.u_max=2); repeatable")
     s.add_argument("--json", metavar="OUT", help="write the result JSON here (default: print it)")
-    s.add_argument("--plot", metavar="OUT.png", help="draw the trajectory over current and potential contours")
+    s.add_argument("--plot", metavar="OUT.png", help="draw the paths over the current, features and potential")
+    s.add_argument("--histories", metavar="OUT.png", help="draw the speed, controls and thrust against time")
+    s.add_argument("--animate", metavar="OUT.gif", help="animate the run(s) (.gif; .mp4 where ffmpeg exists)")
     s.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    pl = sub.add_parser("plot", help="draw saved results again (apf-ocp solve --json files)")
+    pl.add_argument("results", nargs="+", metavar="RESULT.json", help="result JSON files (an object or an array)")
+    pl.add_argument("--out", metavar="FIG.png", help="the figure (.png, .pdf or .svg)")
+    pl.add_argument("--histories", action="store_true", help="add the speed, controls and thrust against time")
+    pl.add_argument("--animate", metavar="OUT.gif", help="animate the run(s) (.gif; .mp4 where ffmpeg exists)")
+    pl.add_argument("--scenario", metavar="FILE", help="the scenario (default: the file the results name)")
+    pl.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="overrides of --scenario")
     b = sub.add_parser("bench", help="benchmark cases x methods x variants from a spec (medians, build apart)",
                        epilog="docs/benchmarks.md: the spec, the records, the baseline. Exit 3: slower than "
                               "--baseline beyond the noise threshold.")
@@ -90,138 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-# ---------------------------------------------------------------- output paths, checked before any work
-
-
-def _probe(folder: str, option: str, path: str) -> None:
-    """Create and remove a temporary file in ``folder``: the one honest test that
-    it is writable (``os.access`` says yes to root, and to folders such as /proc)."""
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".apf-ocp-probe-")
-    except OSError as exc:
-        raise ScenarioError(f"cannot write in folder {folder}: {exc.strerror or exc}", option, path) from None
-    os.close(fd)
-    os.unlink(tmp)
-
-
-def _check_output_path(path: str, option: str) -> None:
-    """A file the run will write (atomically: a temporary file renamed over it)."""
-    if os.path.isdir(path):
-        raise ScenarioError("is a directory", option, path)
-    if os.path.exists(path) and not os.path.isfile(path):
-        raise ScenarioError("exists and is not a regular file", option, path)
-    folder = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(folder):
-        raise ScenarioError(f"folder {folder} does not exist", option, path)
-    _probe(folder, option, path)
-
-
-def _check_output_folder(path: str, option: str) -> None:
-    """A folder the run will create if needed and write into."""
-    if os.path.exists(path) and not os.path.isdir(path):
-        raise ScenarioError("exists and is not a folder", option, path)
-    if os.path.isdir(path):
-        _probe(path, option, path)
-        return
-    parent = os.path.dirname(os.path.abspath(path))
-    while parent and not os.path.exists(parent):
-        parent = os.path.dirname(parent)
-    if not os.path.isdir(parent):
-        raise ScenarioError(f"{parent} is not a folder", option, path)
-    try:  # the folder would be created below parent: try that
-        os.rmdir(tempfile.mkdtemp(dir=parent, prefix=".apf-ocp-probe-"))
-    except OSError as exc:
-        raise ScenarioError(f"cannot create a folder in {parent}: {exc.strerror or exc}", option, path) from None
-
-
-def _same_file(a: str, b: str) -> bool:
-    if os.path.exists(a) and os.path.exists(b):
-        return os.path.samefile(a, b)
-    return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
-
-
-def _check_solve_outputs(args) -> None:
-    if args.json:
-        _check_output_path(args.json, "--json")
-    if args.plot:
-        _check_output_path(args.plot, "--plot")
-        if args.json and _same_file(args.json, args.plot):
-            raise ScenarioError("names the same file as --json; the plot would overwrite the result JSON",
-                                "--plot", args.plot)
-        if not args.plot.lower().endswith(PLOT_SUFFIXES):
-            raise ScenarioError("the plot file must end in .png, .pdf or .svg", "--plot", args.plot)
-    for option, path in (("--json", args.json), ("--plot", args.plot)):
-        if path and os.path.exists(args.scenario) and _same_file(path, args.scenario):
-            raise ScenarioError("is the scenario file; writing it would destroy the scenario", option, path)
-
-
-# ---------------------------------------------------------------- progress
-
-
-def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
-def _duration(seconds: float) -> str:
-    seconds = max(0.0, seconds)
-    if seconds < 60:
-        return f"{seconds:.0f} s"
-    if seconds < 3600:
-        return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
-    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
-
-
-def _progress(quiet, clock=time.monotonic, interval=1.0):
-    """The closed loop's progress callback ``(t, t_max)``: at most one line per
-    ``interval`` seconds of wall time, with an ETA from the elapsed wall time and
-    t / t_max (an upper bound: a run usually ends before t_max)."""
-    if quiet:
-        return None
-    state = {}
-
-    def show(t, t_max):
-        now = clock()
-        if not state:  # the first call (t = 0): start the clock
-            state.update(start=now, last=now, t0=t)
-            return
-        if now - state["last"] < interval:
-            return
-        state["last"] = now
-        elapsed, done = now - state["start"], t - state["t0"]
-        line = f"  ... t = {t:.1f} s of at most {t_max:g} s, {_duration(elapsed)} elapsed"
-        if done > 0 and t_max > t:
-            line += f", at most ~{_duration(elapsed * (t_max - t) / done)} to go"
-        _log(line)
-    return show
-
-
 # ---------------------------------------------------------------- commands
-
-
-def cmd_solve(args) -> int:
-    from .api import check_method, solve
-    from .scenario_file import load_scenario
-
-    check_method(args.method, key="--method", source="apf-ocp")
-    _check_solve_outputs(args)
-    scenario = load_scenario(args.scenario, args.overrides)
-    if args.method == "ocp" and not args.quiet:
-        _log(f"building the OCP NLP ({scenario.ocp.nodes} nodes)...")
-    result = solve(scenario, args.method, progress=_progress(args.quiet))
-    if args.json:
-        result.save(args.json)
-    else:
-        print(result.to_json())
-    if result.status == "interrupted":  # Ctrl-C in a closed loop: the trajectory so far is saved
-        saved = f"; the trajectory so far is in {args.json}" if args.json else ""
-        _log(f"{result.message or 'interrupted'}{saved}")
-        return EXIT_INTERRUPTED
-    if args.plot:
-        from .plots import plot_trajectories
-        plot_trajectories(scenario, [result], args.plot, title=f"{scenario.name}: {args.method}")
-    if not args.quiet:
-        _log(result.summary())
-    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
 
 def cmd_reproduce(args) -> int:
@@ -324,7 +204,7 @@ def cmd_codegen(args) -> int:
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        commands = {"solve": cmd_solve, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen,
+        commands = {"solve": cmd_solve, "plot": cmd_plot, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen,
                     "sweep": cmd_sweep, "sweep-report": cmd_sweep_report}
         return commands[args.command](args)
     except SystemExit as stop:  # --help, --version

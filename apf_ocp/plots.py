@@ -1,87 +1,50 @@
 """Figures drawn from Results (never from private state): trajectories over the
-current's speed contours and over the potential's contours (like Fig. 3.5/3.6)."""
+current (streamlines on its speed, :mod:`apf_ocp.plot_world`) and over the potential's
+contours (like Fig. 3.5/3.6), panels of a parametric study, and time histories."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from .model import compile_model
+from .plot_world import STYLES, clipped_note, draw_world, grid_eval, legend_below
 
 
-def _grid_eval(fn, X, Y, t=0.0):
-    """``fn`` at the points (X, Y) [m] (and time t [s], for Functions of (r, t))."""
-    pts = np.vstack([X.ravel(), Y.ravel()])
-    args = [pts] + ([t] if fn.n_in() > 1 else [])
-    return np.asarray(fn.map(pts.shape[1])(*args))
-
-
-def _domain(scenario, results, margin=0.08):
-    xs = [scenario.start[0], scenario.goal[0]]
-    ys = [scenario.start[1], scenario.goal[1]]
-    for r in results:
-        xs += [min(r.trajectory["x"]), max(r.trajectory["x"])]
-        ys += [min(r.trajectory["y"]), max(r.trajectory["y"])]
-    if scenario.width is not None:
-        ys = [0.0, scenario.width]
-        if max(xs) - min(xs) < scenario.width:
-            mid = 0.5 * (max(xs) + min(xs))
-            xs += [mid - scenario.width / 2, mid + scenario.width / 2]
-    dx, dy = max(xs) - min(xs), max(ys) - min(ys)
-    # with banks, a thin margin keeps a path that runs along a bank visible
-    my = margin * dy * (1.0 if scenario.width is None else 0.03)
-    return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - my, max(ys) + my)
-
-
-def _draw_world(ax, scenario):
-    """The islands, filled, with one legend entry."""
-    a = np.linspace(0.0, 2.0 * np.pi, 120)
-    for i, island in enumerate(scenario.islands):
-        unit = np.c_[np.cos(a), np.sin(a)]
-        shore = unit @ np.linalg.inv(island.matrix).T + np.asarray(island.center)
-        ax.fill(shore[:, 0], shore[:, 1], color="sandybrown", alpha=0.8, zorder=3,
-                label="island" if i == 0 else None)
-
-
-def plot_trajectories(scenario, results, path, title=None, markers=None, labels=None):
-    """Two panels: speed of the current |U| with the trajectories, and the guidance
-    potential phi with the trajectories.  ``results`` is a list of Results."""
+def plot_trajectories(scenario, results, path, title=None, markers=None, labels=None, t=0.0):
+    """Two panels: the world (the current at time t [s] with its colorbar, banks,
+    islands, sandbars, obstacles, wind, start and goal) with the trajectories, and the
+    guidance potential phi's contours with the same trajectories.  ``results`` is a
+    list of Results; ``labels`` names them (default: their methods)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    model = compile_model(scenario)
-    (x0, x1), (y0, y1) = _domain(scenario, results)
+    labels = list(labels) if labels else [r.method for r in results]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.6), constrained_layout=True)
+    clipped = draw_world(axes[0], scenario, results, labels, t=t)
+    axes[0].set_title("current, features and paths", fontsize=10)
+    (x0, x1), (y0, y1) = axes[0].get_xlim(), axes[0].get_ylim()
     X, Y = np.meshgrid(np.linspace(x0, x1, 120), np.linspace(y0, y1, 120))
-    uv = _grid_eval(model.current, X, Y)
-    speed = np.hypot(uv[0], uv[1]).reshape(X.shape)
-    phi = _grid_eval(model.phi, X, Y).reshape(X.shape)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), constrained_layout=True)
-    panels = ((axes[0], speed, "current speed |U| [m/s]"), (axes[1], phi, "potential phi"))
-    styles = ["b.-", "k-", "r--", "g-.", "m:", "c-"]
-    for ax, field, label in panels:
-        cs = ax.contour(X, Y, field, levels=15, cmap="cool", linewidths=0.8)
-        ax.clabel(cs, fontsize=7, inline=True, fmt="%.3g")
-        for i, r in enumerate(results):
-            ax.plot(r.trajectory["x"], r.trajectory["y"], styles[i % len(styles)], ms=2, lw=1,
-                    label=f"{labels[i] if labels else r.method} (t_f = {r.t_f:.2f} s)")
-            cmd = r.extra.get("commanded_positions") if markers == "commanded" else None
-            if cmd:
-                ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
-        ax.plot(*scenario.start, "gs", label="start A")
-        ax.plot(*scenario.goal, "r*", ms=10, label="goal B")
-        _draw_world(ax, scenario)
-        for obstacle in scenario.obstacles:
-            if hasattr(obstacle, "radius"):
-                a = np.linspace(0, 2 * np.pi, 100)
-                ax.plot(obstacle.xc + obstacle.radius * np.cos(a), obstacle.yc + obstacle.radius * np.sin(a), "r-")
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_title(label, fontsize=10)
-    axes[0].legend(loc="best", fontsize=7)
-    if title:
-        fig.suptitle(title)
+    phi = grid_eval(compile_model(scenario).phi, X, Y).reshape(X.shape)
+    ax = axes[1]
+    cs = ax.contour(X, Y, phi, levels=15, cmap="viridis", linewidths=0.8)
+    ax.clabel(cs, fontsize=7, inline=True, fmt="%.3g")
+    for i, r in enumerate(results):
+        ax.plot(r.trajectory["x"], r.trajectory["y"], "-", lw=1.4, color=STYLES[i % len(STYLES)], label=labels[i])
+        cmd = r.extra.get("commanded_positions") if markers == "commanded" else None
+        if cmd:
+            for a in (ax, axes[0]):
+                a.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)" if a is axes[0] else None)
+    ax.plot(*scenario.start, "s", color="limegreen", mec="k", ms=8)
+    ax.plot(*scenario.goal, "*", color="gold", mec="k", ms=14)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_title("guidance potential phi", fontsize=10)
+    legend_below(axes[0], fig_level=True)
+    fig.suptitle((title or scenario.name) + clipped_note(clipped), fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -98,26 +61,15 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
     cols = min(n, 2)
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(5.4 * cols, 5.0 * rows), constrained_layout=True, squeeze=False)
-    all_results = [r for _, items in panels for _, r in items]
-    (x0, x1), (y0, y1) = _domain(scenario, all_results)
-    X, Y = np.meshgrid(np.linspace(x0, x1, 100), np.linspace(y0, y1, 100))
     for ax, (panel_title, items) in zip(axes.ravel(), panels):
+        results = [r for _, r in items]
+        clipped = draw_world(ax, scenario, results, [label for label, _ in items])
         for label, r in items:
-            ax.plot(r.trajectory["x"], r.trajectory["y"], ".-", ms=2, lw=0.8,
-                    label=f"{label}: t_f {r.t_f:.1f} s, x-dist {r.x_distance_from_goal:.1f} m")
             cmd = r.extra.get("commanded_positions") if commanded else None
             if cmd:
                 ax.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)")
-        ax.plot(*scenario.start, "gs")
-        ax.plot(*scenario.goal, "r*", ms=10)
-        _draw_world(ax, scenario)
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
-        ax.set_aspect("equal")
-        ax.set_title(panel_title, fontsize=10)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.legend(fontsize=6, loc="best")
+        ax.set_title(panel_title + clipped_note(clipped), fontsize=9)
+        legend_below(ax, fontsize=6)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
     if title:
@@ -127,20 +79,52 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
     return path
 
 
-def plot_time_histories(result, path, title=None):
-    """Speed, x(t) and y(t) of a Result (Figs. 3.18, 4.x)."""
+def history_rows(result, scenario=None):
+    """[(label, t, values, limit or None)] for a Result's time histories: the speed over
+    ground, each control, and for a thrust vector its norm against vehicle.accel_max."""
+    t = np.asarray(result.trajectory["t"], float)
+    rows = [("speed over ground [m/s]", t, np.hypot(result.trajectory["vx"], result.trajectory["vy"]), None)]
+    c = result.controls or {}
+    tc = np.asarray(c.get("t", []), float)
+    names = [k for k in c if k != "t" and len(c[k]) and len(tc)]
+    for name in names:
+        v = np.asarray(c[name], float)
+        rows.append((name, tc[:len(v)], v, None))
+    if {"accel_x", "accel_y"} <= set(names):
+        limit = getattr(getattr(scenario, "vehicle", None), "accel_max", None)
+        if limit is None:
+            limit = (result.settings.get("vehicle") or {}).get("accel_max")
+        norm = np.hypot(np.asarray(c["accel_x"], float), np.asarray(c["accel_y"], float))
+        rows.append(("thrust |a| [m/s^2]", tc[:len(norm)], norm,
+                     limit if limit is not None and math.isfinite(limit) else None))
+    return rows
+
+
+def plot_time_histories(results, path, title=None, labels=None, scenario=None):
+    """Time histories of one Result or several (one line each): the speed, the controls,
+    and the thrust against its limit (dashed) where the vehicle has one (Figs. 3.18, 4.x)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = np.asarray(result.trajectory["t"])
-    speed = np.hypot(result.trajectory["vx"], result.trajectory["vy"])
-    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True, constrained_layout=True)
-    for ax, values, label in ((axes[0], speed, "speed [m/s]"), (axes[1], result.trajectory["x"], "x [m]"),
-                              (axes[2], result.trajectory["y"], "y [m]")):
-        ax.plot(t, values, "b.-", ms=2, lw=0.8)
-        ax.set_ylabel(label)
+    results = list(results) if isinstance(results, (list, tuple)) else [results]
+    labels = list(labels) if labels else [r.method for r in results]
+    per = [history_rows(r, scenario) for r in results]
+    names = list(dict.fromkeys(name for rows in per for name, *_ in rows))
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.9 * len(names) + 0.8), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    axes = axes.ravel()
+    for r_i, rows in enumerate(per):
+        for name, t, values, limit in rows:
+            ax = axes[names.index(name)]
+            step = name != "speed over ground [m/s]"
+            (ax.step if step else ax.plot)(t, values, lw=1.0, label=labels[r_i], **({"where": "post"} if step else {}))
+            if limit is not None:
+                ax.axhline(limit, color="crimson", ls="--", lw=1.0, label="limit (vehicle.accel_max)")
+    for ax, name in zip(axes, names):
+        ax.set_ylabel(name, fontsize=8)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     if title:
         fig.suptitle(title)

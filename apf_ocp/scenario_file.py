@@ -216,10 +216,11 @@ def _key_parts(key: str) -> list:
 def apply_overrides(data: dict, overrides) -> dict:
     """Apply dotted-key overrides to a TOML-shaped dict (a copy); values are
     validated later with the rest of the scenario.  ``overrides`` is a mapping
-    or a list of ``"KEY=VALUE"`` strings; a key may index into arrays,
-    ``mission.start[0]`` or ``stream.sandbars[1].x``."""
+    or a sequence of ``"KEY=VALUE"`` strings or (key, value) pairs, applied in order; a
+    key may index into arrays, ``mission.start[0]`` or ``stream.sandbars[1].x``."""
     data = copy.deepcopy(data)
-    items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in overrides)
+    items = overrides.items() if isinstance(overrides, dict) else (
+        tuple(o) if isinstance(o, (tuple, list)) and len(o) == 2 else parse_override(o) for o in overrides)
     for key, value in items:
         parts = _key_parts(key)
         node = data
@@ -232,7 +233,7 @@ def apply_overrides(data: dict, overrides) -> dict:
             elif not isinstance(node, dict):
                 raise ScenarioError(f"{where} is not inside a table", key, "--set")
             if depth == len(parts) - 1:
-                node[part] = value
+                node[part] = copy.deepcopy(value)  # the caller's value stays the caller's
                 break
             child = node[part] if isinstance(part, int) else node.get(part)
             if child is None:

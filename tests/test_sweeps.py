@@ -227,3 +227,86 @@ def test_the_report_counts_what_the_records_hold_and_writes_parquet(tmp_path):
     for method in ("apf", "continuous", "hybrid", "ocp_propagated", "ocp_optimum"):
         k = sum(r["status"] == "converged" for r in records if r["method"] == method)
         assert f"| {method} | 3 | {k / 3:.3f} |" in summary
+
+
+# ------------------------------------------------------------------ review regressions
+
+
+def test_a_variants_index_override_does_not_leak_into_other_cases(tmp_path):
+    path = tmp_path / "leak.toml"
+    path.write_text(f'scenario = "{MOTORBOAT}"\n'
+                    'set = ["stream.sandbars=[{xc = 100.0, yc = 100.0, sigma_x = 30.0, sigma_y = 15.0, u_max = 2.0}]"]\n'
+                    'methods = ["apf", {label = "flat", method = "apf", set = ["stream.sandbars[0].u_max=0.0"]}]\n'
+                    '[grid]\n"stream.u_max" = [1.0, 2.0]\n')
+    study = load_study(path)
+    cases = study.case_list()
+    assert study.base_set[0][1][0]["u_max"] == 2.0  # the base is untouched
+    assert len({c.case_id for c in cases}) == 4
+    from apf_ocp.sweep.worker import _scenario
+    plain = [c for c in cases if c.variant.label == "apf"]
+    assert all(_scenario(str(MOTORBOAT), c.overrides, False).current.parts[1].u_max == 2.0 for c in plain)
+
+
+def test_overrides_apply_in_order_and_duplicate_cases_are_bad_input(tmp_path):
+    from apf_ocp.scenario_file import apply_overrides
+    data = apply_overrides({"mission": {"start": [1.0, 0.0]}},
+                           [("mission.start", [80.0, 0.0]), ("mission.start[0]", 90.0), ("mission.start", [70.0, 0.0])])
+    assert data["mission"]["start"] == [70.0, 0.0]
+    dup = small_study(tmp_path, u_max=(0, 0.0))
+    with pytest.raises(ScenarioError, match="same scenario") as err:
+        load_study(dup).case_list()
+    assert err.value.key == "grid"
+    draws = tmp_path / "draws.toml"  # repeated draw values are distinct samples
+    draws.write_text(f'scenario = "{MOTORBOAT}"\nmethods = ["apf"]\n[random]\ndraws = 6\n'
+                     'keys."apf.current_knowledge" = {dist = "choice", values = ["none", "full"]}\n')
+    assert len({c.case_id for c in load_study(draws).case_list()}) == 6
+
+
+@pytest.mark.parametrize("extra, key", [
+    ('[random]\ndraws = 2\nseed = -1\nkeys."stream.u_max" = {dist = "uniform", low = 1, high = 2}\n', "random.seed"),
+    ('[random]\ndraws = 2\nkeys."stream.u_max" = {dist = "integers", low = 0.5, high = 2}\n',
+     "random.keys.stream.u_max"),
+    ('[random]\ndraws = 2\nkeys."stream.u_max" = {dist = "uniform", low = 1, high = 2}\n[quick]\ndraws = 0\n',
+     "quick.draws"),
+    ('[quick]\nrepeats = -5\n', "quick.repeats"),
+])
+def test_more_bad_study_values_name_their_key(tmp_path, extra, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'scenario = "{MOTORBOAT}"\nmethods = ["apf"]\n{extra}')
+    with pytest.raises(ScenarioError) as err:
+        load_study(path, quick=True).case_list()
+    assert err.value.key == key
+
+
+def test_a_whole_last_record_without_its_newline_is_kept(tmp_path):
+    from apf_ocp.sweep.store import Appender
+    with Appender(tmp_path) as a:
+        a.write({"case_id": "one", "method": "apf"})
+    with open(tmp_path / "results.jsonl", "ab") as fh:
+        fh.write(b'{"case_id": "two", "method": "apf"}')  # whole, no newline
+    assert set(read_records(tmp_path)) == {"one", "two"}
+    with Appender(tmp_path) as a:
+        a.write({"case_id": "three", "method": "apf"})
+    assert set(read_records(tmp_path)) == {"one", "two", "three"}
+
+
+def test_non_finite_and_list_parameters_are_recorded_and_reported(tmp_path):
+    path = tmp_path / "odd.toml"
+    path.write_text(f'scenario = "{MOTORBOAT}"\nmethods = ["apf"]\n'
+                    '[grid]\n"vehicle.accel_max" = [inf, 1.0]\n"mission.start" = [[80.0, 0.0], [90.0, 0.0]]\n')
+    out = tmp_path / "odd"
+    run_sweep(load_study(path), out, executor="serial", quiet=True)
+    params = [r["params"]["vehicle.accel_max"] for r in read_records(out).values()]
+    assert sorted(map(str, params)) == ["1.0", "1.0", "inf", "inf"]
+    paths = sweep_report(out)
+    text = Path(paths["summary"]).read_text()
+    assert "[80.0, 0.0]" in text and "| apf | 4 |" in text
+
+
+def test_the_report_of_an_empty_or_foreign_folder_is_no_traceback(tmp_path):
+    (tmp_path / "results.jsonl").write_text('{"case_id": "x"}\n{"no": "id"}\n')
+    paths = sweep_report(tmp_path)
+    assert "0 of ? cases recorded" in Path(paths["summary"]).read_text()
+    (tmp_path / "study.json").write_text("{not json")
+    with pytest.raises(ScenarioError, match="study.json"):
+        sweep_report(tmp_path)

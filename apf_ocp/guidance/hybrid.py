@@ -323,6 +323,7 @@ class HybridGuidance(Law):
         self.hold = scenario.hybrid.dt
         self._previous = None  # (w, lam_w, lam_g) of the last successful plan
         self._plan = []        # controls still to apply: (u, hold), or None for an APF step
+        self.plans = []        # every successful plan's positions, for figures: {t, x, y}
 
     def update(self, t, x):
         """Replan from state x: one call of the RH update Function (plus, when
@@ -353,6 +354,8 @@ class HybridGuidance(Law):
             return [None] * max(1, int(round(hyb.step / self.scenario.apf.dt)))
         self.iterations += int(rh.solver_stats(warm).get("iter_count", 0))
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
+        states = rh.nlp.unpack(self._previous[0])[0]
+        self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
 
     def warnings(self):
@@ -376,4 +379,6 @@ def run_hybrid(scenario, progress=None, functions=None, **options):
     if options:
         raise ScenarioError(f"unknown option(s) for method hybrid: {', '.join(sorted(options))}", source="<python>")
     law = HybridGuidance(scenario, functions)
-    return run_law("hybrid", law.plant, law, law.build_s, progress, {"hybrid": asdict(scenario.hybrid)})
+    result = run_law("hybrid", law.plant, law, law.build_s, progress, {"hybrid": asdict(scenario.hybrid)})
+    result.extra["plans"] = law.plans  # the plan of each replanning (positions), for the animation
+    return result

@@ -16,7 +16,7 @@ from collections import Counter, defaultdict
 from ..errors import ScenarioError
 from ..results import write_text_atomic
 from .store import Appender, read_records
-from .worker import blank_record, run_group
+from .worker import _finite, blank_record, run_group
 
 EXECUTORS = ("local", "dask", "serial")
 RESULT_DIR = "results"
@@ -46,17 +46,24 @@ def plan(study, folder, retry_failed=False):
     for c in cases:
         if c.case_id in skip:
             continue
-        groups[c.group].append({"case_id": c.case_id, "group": c.group, "label": c.variant.label,
+        groups[c.group].append({"case_id": c.case_id, "group": c.group, "pair": pair_key(c), "label": c.variant.label,
                                 "method": c.variant.method, "oracle": c.variant.oracle, "params": c.params,
                                 "repeat": c.repeat, "pairs": [list(p) for p in c.overrides]})
     return cases, dict(groups), records
+
+
+def pair_key(case) -> str:
+    """What the cases of one scenario share across runs of a study (its parameters and
+    repeat): the report pairs a method with the reference by it."""
+    from ..fingerprint import digest
+    return digest({"params": case.params, "repeat": case.repeat})[:16]
 
 
 def _write_study(study, folder, cases):
     info = {"name": study.name, "description": study.description, "study_file": os.path.abspath(study.path),
             "scenario": os.path.abspath(study.scenario_path), "methods": [v.__dict__ for v in study.variants],
             "reference": study.reference, "grid": study.grid, "random": study.random, "repeats": study.repeats,
-            "time_limit_s": study.time_limit_s, "cases": len(cases),
+            "time_limit_s": study.time_limit_s, "cases": len(cases), "case_ids": [c.case_id for c in cases],
             "swept": sorted(set(study.grid) | set(study.random.get("keys", {})))}
     write_text_atomic(os.path.join(folder, "study.json"), json.dumps(info, indent=1, default=list) + "\n")
 
@@ -88,6 +95,8 @@ class _Bar:
 
 
 def _store(out, appender, rec, keep):
+    from .study import json_safe
+    rec = _finite(json_safe(rec))
     if keep and "result" in rec:
         path = os.path.join(out, RESULT_DIR, f"{rec['case_id']}.json")
         write_text_atomic(path, json.dumps(rec.pop("result"), indent=1) + "\n")
@@ -139,7 +148,7 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
                 else:
                     try:
                         client = distributed.Client(scheduler, timeout="20s")
-                    except (OSError, TimeoutError) as exc:
+                    except (OSError, TimeoutError, ValueError) as exc:
                         raise ScenarioError(f"cannot reach the scheduler: {exc}", "--scheduler", "apf-ocp") from None
                 summary["workers"] = len(client.run(_warm))
                 say(f"{summary['workers']} Dask worker(s) at {client.scheduler.address}")

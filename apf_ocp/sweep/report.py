@@ -26,23 +26,44 @@ CONFIDENCE = 0.95
 BINS = 5
 
 
-def _log_binom_pmf(k, n, p):
-    if p <= 0.0:
-        return 0.0 if k == 0 else -math.inf
-    if p >= 1.0:
-        return 0.0 if k == n else -math.inf
-    return math.lgamma(n + 1) - math.lgamma(k + 1) - math.lgamma(n - k + 1) + k * math.log(p) + (n - k) * math.log1p(-p)
+def _betacf(a, b, x, iterations=300, eps=1e-15):
+    """The continued fraction of the incomplete beta function (modified Lentz)."""
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, iterations + 1):
+        m2 = 2 * m
+        for num in (m * (b - m) * x / ((a + m2 - 1) * (a + m2)), -(a + m) * (a + b + m) * x / ((a + m2) * (a + m2 + 1))):
+            d = 1.0 + num * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + num / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < eps:
+            break
+    return h
+
+
+def _betainc(a, b, x):
+    """The regularized incomplete beta function I_x(a, b)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _betacf(a, b, x) / a
+    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
 
 
 def _binom_cdf(k, n, p):
-    """P(X <= k) for X ~ Binomial(n, p), summed in log space (n up to millions)."""
+    """P(X <= k) for X ~ Binomial(n, p) = I_{1-p}(n - k, k + 1)."""
     if k < 0:
         return 0.0
     if k >= n:
         return 1.0
-    logs = [_log_binom_pmf(i, n, p) for i in range(k + 1)]
-    top = max(logs)
-    return min(1.0, math.exp(top) * sum(math.exp(v - top) for v in logs)) if top > -math.inf else 0.0
+    return _betainc(n - k, k + 1, 1.0 - p)
 
 
 def _bisect(f, lo=0.0, hi=1.0):
@@ -103,23 +124,46 @@ def write_parquet(records: list, path) -> str | None:
     return str(path)
 
 
-def _bins(values):
-    """Labels per value: the values themselves when few, else quantile bins."""
-    distinct = sorted(set(values), key=lambda v: (str(type(v)), v))
-    if len(distinct) <= 8 or not all(isinstance(v, (int, float)) for v in distinct):
-        return [repr(v) if not isinstance(v, str) else v for v in values], [repr(v) if not isinstance(v, str) else v
-                                                                              for v in distinct]
-    edges = np.quantile(np.asarray(values, float), np.linspace(0, 1, BINS + 1))
-    idx = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1)
-    names = [f"{edges[i]:.3g}-{edges[i + 1]:.3g}" for i in range(BINS)]
+def _key(value) -> str:
+    """A parameter value as a label (lists and tables as JSON)."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, dict)):
+        return json.dumps(value, sort_keys=True)
+    return repr(value)
+
+
+def _number(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _bins(values, exact=False):
+    """(label per value, labels in order): the values themselves (numbers in numeric
+    order) when ``exact`` (a grid key) or few, else BINS quantile bins of distinct edges."""
+    distinct = {_key(v): v for v in values}
+    if exact or len(distinct) <= 8 or not all(_number(v) for v in values):
+        order = sorted(distinct, key=lambda k: (0, float(distinct[k]), k) if _number(distinct[k]) else (1, 0.0, k))
+        return [_key(v) for v in values], order
+    x = np.asarray(values, float)
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, BINS + 1)))
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+    digits = 3
+    while digits < 12:
+        names = [f"{edges[i]:.{digits}g} to {edges[i + 1]:.{digits}g}" for i in range(len(edges) - 1)]
+        if len(set(names)) == len(names):
+            break
+        digits += 1
     return [names[i] for i in idx], names
 
 
 def _ratios(records, reference):
-    ref = {r["group"]: r.get("t_f") for r in records if r["method"] == reference and r.get("status") == "converged"}
+    """{method: [t_f / the reference's t_f]} over pairs of converged records of one scenario."""
+    def pair(r):
+        return r.get("pair") or json.dumps([r.get("params"), r.get("repeat")], sort_keys=True)
+    ref = {pair(r): r.get("t_f") for r in records if r["method"] == reference and r.get("status") == "converged"}
     out = defaultdict(list)
     for r in records:
-        t, t_ref = r.get("t_f"), ref.get(r["group"])
+        t, t_ref = r.get("t_f"), ref.get(pair(r))
         if r["method"] != reference and r.get("status") == "converged" and t and t_ref:
             out[r["method"]].append(t / t_ref)
     return out
@@ -135,15 +179,34 @@ def sweep_report(folder, log=None) -> dict:
     if not os.path.isfile(path):
         raise ScenarioError(f"no {RESULTS} here (run apf-ocp sweep STUDY --out {folder} first)", source=folder)
     info_path = os.path.join(folder, "study.json")
-    info = json.load(open(info_path)) if os.path.isfile(info_path) else {}
-    records = sorted(read_records(folder).values(), key=lambda r: (r["group"], r["method"]))
-    methods = list(dict.fromkeys(m["label"] for m in info.get("methods", []))) or sorted({r["method"] for r in records})
+    info = {}
+    if os.path.isfile(info_path):
+        try:
+            with open(info_path, "rb") as fh:
+                info = json.loads(fh.read())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"not valid JSON ({type(exc).__name__}); rerun apf-ocp sweep to rewrite it",
+                                source=info_path) from None
+        if not isinstance(info, dict):
+            raise ScenarioError("expected a JSON object", source=info_path)
+    every = list(read_records(folder).values())
+    records = [r for r in every if isinstance(r.get("method"), str) and isinstance(r.get("params", {}), dict)]
+    ids = set(info.get("case_ids") or [])
+    if ids:  # only this study's cases: a folder may keep records of an earlier version of the study
+        records = [r for r in records if r["case_id"] in ids]
+    skipped = len(every) - len(records)
+    records.sort(key=lambda r: (str(r.get("group")), r["method"]))
+    methods = list(dict.fromkeys([m.get("label") for m in info.get("methods", []) if isinstance(m, dict)]
+                                 + sorted({r["method"] for r in records})))
+    methods = [m for m in methods if m]
+    grid_keys = set(info.get("grid") or {})
     swept = info.get("swept") or sorted({k for r in records for k in r.get("params", {}) if k != "draw"})
     out = {}
     lines = [f"# Sweep: {info.get('name', os.path.basename(os.path.abspath(folder)))}", "",
              info.get("description", ""), "",
-             f"{len(records)} of {info.get('cases', '?')} cases recorded; success = status `converged`, "
-             f"with {CONFIDENCE:.0%} Clopper-Pearson intervals.", "",
+             f"{len(records)} of {info.get('cases', '?')} cases recorded"
+             + (f" ({skipped} other records in the folder left out: not this study's, or not records)" if skipped else "")
+             + f"; success = status `converged`, with {CONFIDENCE:.0%} Clopper-Pearson intervals.", "",
              "| method | cases | success | 95% interval | errors | median t_f [s] | median x-miss [m] | median wall [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for m in methods:
@@ -165,7 +228,7 @@ def sweep_report(folder, log=None) -> dict:
         rows = [r for r in records if key in r.get("params", {})]
         if not rows:
             continue
-        labels, order = _bins([r["params"][key] for r in rows])
+        labels, order = _bins([r["params"][key] for r in rows], exact=key in grid_keys)
         fig, ax = plt.subplots(figsize=(7, 4))
         lines += ["", f"Success against `{key}`:", "", "| method | " + " | ".join(order) + " |",
                   "|---|" + "---|" * len(order)]
@@ -201,7 +264,8 @@ def sweep_report(folder, log=None) -> dict:
         if ratios:
             fig, ax = plt.subplots(figsize=(7, 4))
             names = [m for m in methods if m in ratios]
-            ax.boxplot([ratios[m] for m in names], tick_labels=names)
+            ax.boxplot([ratios[m] for m in names])
+            ax.set_xticks(range(1, len(names) + 1), names)
             ax.axhline(1.0, color="0.5", lw=0.8)
             ax.set_ylabel(f"t_f / t_f of {reference}")
             ax.set_title("t_f relative to the reference (converged cases)")
@@ -221,11 +285,15 @@ def sweep_report(folder, log=None) -> dict:
               and r.get("final_speed") is not None]
         ax.scatter([max(r["x_distance_from_goal"], 1e-4) for r in rs], [max(r["final_speed"], 1e-4) for r in rs],
                    s=12, alpha=0.6, label=m)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    if any(len(c.get_offsets()) for c in ax.collections):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    else:
+        ax.text(0.5, 0.5, "no record has a final position and speed", ha="center", transform=ax.transAxes)
     ax.set_xlabel("x-distance from the goal at the end [m] (floored at 1e-4)")
     ax.set_ylabel("final speed [m/s] (floored at 1e-4)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     ax.set_title("final misses")
     fig.tight_layout()
     fig.savefig(os.path.join(folder, "misses.png"), dpi=110)

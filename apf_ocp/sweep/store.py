@@ -18,8 +18,6 @@ def read_records(folder) -> dict:
         return out
     with open(path, "rb") as fh:
         for line in fh:
-            if not line.endswith(b"\n"):
-                break  # torn: the crash came mid-write
             try:
                 rec = json.loads(line)
             except (json.JSONDecodeError, UnicodeDecodeError):
@@ -56,9 +54,20 @@ class Appender:
 
 
 def _cut_torn_tail(path) -> None:
+    """A last line without its newline: kept (newline added) when it is a whole record,
+    else cut off (a write the crash tore)."""
     if not os.path.exists(path):
         return
     with open(path, "rb+") as fh:
         data = fh.read()
-        if data and not data.endswith(b"\n"):
-            fh.truncate(data.rfind(b"\n") + 1)
+        if not data or data.endswith(b"\n"):
+            return
+        start = data.rfind(b"\n") + 1
+        try:
+            whole = isinstance(json.loads(data[start:]).get("case_id"), str)
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            whole = False
+        if whole:
+            fh.write(b"\n")
+        else:
+            fh.truncate(start)

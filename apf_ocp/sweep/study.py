@@ -93,8 +93,10 @@ class Study:
         keys = sorted(self.grid)
         points = list(itertools.product(*(self.grid[k] for k in keys))) or [()]
         draws = self.random.get("draws", 0)
-        if len(points) * max(draws, 1) * self.repeats * len(self.variants) > MAX_CASES:
-            raise ScenarioError(f"more than {MAX_CASES} cases", "grid", self.path)
+        total = len(points) * max(draws, 1) * self.repeats * len(self.variants)
+        if total > MAX_CASES:
+            raise ScenarioError(f"{total} cases, more than the {MAX_CASES} a study may have",
+                                "random.draws" if draws else "grid", self.path)
         cases, group = [], 0
         for point in points:
             for draw in (range(draws) if draws else [None]):
@@ -106,11 +108,20 @@ class Study:
                     for v in self.variants:
                         pairs = tuple(shared + [parse_override(o) for o in v.set])
                         sc = self._scenario(base, pairs, v, params)
-                        cid = digest({"scenario": tree(sc), "method": v.method, "oracle": v.oracle,
-                                      "repeat": repeat, "version": __version__})
-                        case_params = dict(params, **({"draw": draw} if draw is not None else {}))
+                        # a draw is its own sample even when its values repeat another's; a label, its own method
+                        cid = digest({"scenario": tree(sc), "method": v.method, "label": v.label, "oracle": v.oracle,
+                                      "repeat": repeat, "draw": draw, "version": __version__})
+                        case_params = {k: json_safe(x) for k, x in params.items()}
+                        if draw is not None:
+                            case_params["draw"] = draw
                         cases.append(Case(cid, group, v, case_params, repeat, pairs))
                     group += 1
+        seen = {}
+        for c in cases:
+            if c.case_id in seen:
+                raise ScenarioError(f"two cases resolve to the same scenario and method ({seen[c.case_id]} and "
+                                    f"{c.params}, {c.variant.label}): a grid lists a value twice", "grid", self.path)
+            seen[c.case_id] = (c.params, c.variant.label)
         return cases
 
     def draw(self, k: int) -> dict:
@@ -133,10 +144,21 @@ class Study:
     def _scenario(self, base, pairs, variant, params):
         where = f"{self.path} (case {', '.join(f'{k}={v!r}' for k, v in params.items()) or 'base'})"
         try:
-            sc = scenario_from_dict(apply_overrides(base, dict(pairs)), source=self.scenario_path)
+            sc = scenario_from_dict(apply_overrides(base, list(pairs)), source=self.scenario_path)
         except ScenarioError as err:
             raise ScenarioError(f"{err.problem} in {where}", err.key, self.scenario_path) from None
         return resolved(sc, variant)
+
+
+def json_safe(value):
+    """A parameter value as JSON can hold it: inf and nan as the strings TOML writes them."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    return value
 
 
 def resolved(scenario, variant: Variant):
@@ -210,6 +232,8 @@ def _random(value, key: str, source: str) -> dict:
     if draws < 1:
         raise ScenarioError(f"expected a whole number >= 1, got {draws!r}", f"{key}.draws", source)
     seed = t.get("seed", int, 0)
+    if seed < 0:
+        raise ScenarioError(f"expected a whole number >= 0, got {seed}", f"{key}.seed", source)
     keys = t.get("keys", dict, {})
     if not keys:
         raise ScenarioError("expected at least one key to draw", f"{key}.keys", source)
@@ -232,6 +256,8 @@ def _random(value, key: str, source: str) -> dict:
         nums = [spec[p] for p in need]
         if any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in nums):
             raise ScenarioError(f"{', '.join(need)}: expected finite numbers, got {nums}", where, source)
+        if spec["dist"] == "integers" and not all(isinstance(x, int) for x in nums):
+            raise ScenarioError(f"low, high: expected whole numbers, got {nums}", where, source)
         if spec["dist"] in ("uniform", "integers") and nums[0] > nums[1]:
             raise ScenarioError(f"low ({nums[0]}) is above high ({nums[1]})", where, source)
         if spec["dist"] == "normal" and nums[1] < 0:
@@ -265,9 +291,13 @@ def load_study(path, quick: bool = False) -> Study:
     labels = [v.label for v in variants]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"labels must differ, got {labels}", "methods", path)
-    repeats = (quick_t.get("repeats", int, None) if quick else None) or t.get("repeats", int, 1)
-    if isinstance(repeats, bool) or repeats < 1:
-        raise ScenarioError(f"expected a whole number >= 1, got {repeats!r}", "repeats", path)
+    repeats = t.get("repeats", int, 1)
+    for key, value in (("repeats", repeats), ("quick.repeats", quick_t.get("repeats", int, None)),
+                       ("quick.draws", quick_t.get("draws", int, None))):
+        if value is not None and value < 1:
+            raise ScenarioError(f"expected a whole number >= 1, got {value!r}", key, path)
+    if quick and quick_t.get("repeats", int, None) is not None:
+        repeats = quick_t.get("repeats", int, None)
     limit = t.get("time_limit_s", (int, float), 600.0)
     if isinstance(limit, bool) or not (limit > 0 and math.isfinite(limit)):
         raise ScenarioError(f"expected a number of seconds > 0, got {limit!r}", "time_limit_s", path)
@@ -278,7 +308,7 @@ def load_study(path, quick: bool = False) -> Study:
     if quick and quick_t.get("grid", dict, None) is not None:
         grid = _grid(quick_t.get("grid", dict, None), "quick.grid", path)
     random = _random(t.get("random", dict, None), "random", path) if t.get("random", dict, None) is not None else {}
-    if quick and random and quick_t.get("draws", int, None):
+    if quick and random and quick_t.get("draws", int, None) is not None:
         random = dict(random, draws=quick_t.get("draws", int, None))
     return Study(name=t.get("name", str, os.path.splitext(os.path.basename(path))[0]), path=path,
                  scenario_path=scenario_path, base_set=tuple(base_set), variants=variants, repeats=repeats,

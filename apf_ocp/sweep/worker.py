@@ -30,7 +30,7 @@ def _scenario(path, pairs, oracle):
     if key in _scenarios:
         _scenarios.move_to_end(key)
         return _scenarios[key]
-    sc = scenario_from_dict(apply_overrides(read_toml(path), dict(pairs)), source=path)
+    sc = scenario_from_dict(apply_overrides(read_toml(path), [tuple(p) for p in pairs]), source=path)
     sc = resolved(sc, Variant(label="", method="", oracle=oracle))
     _scenarios[key] = sc
     while len(_scenarios) > SCENARIO_CACHE:
@@ -51,7 +51,7 @@ def _finite(value):
 def blank_record(case: dict) -> dict:
     """A case's record before it has run: its identity, parameters and no error."""
     from ..version import __version__
-    return {"case_id": case["case_id"], "group": case["group"], "method": case["label"],
+    return {"case_id": case["case_id"], "group": case["group"], "pair": case.get("pair"), "method": case["label"],
             "method_name": case["method"], "params": case["params"], "repeat": case["repeat"],
             "version": __version__, "worker": f"{socket.gethostname()}:{os.getpid()}", "error": None}
 
