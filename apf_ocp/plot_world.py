@@ -118,9 +118,11 @@ def draw_features(ax, scenario, xlim, ylim):
     for i, bar in enumerate(sandbars(scenario.current)):
         ax.plot(bar.xc + bar.sigma_x * unit[:, 0], bar.yc + bar.sigma_y * unit[:, 1], color="goldenrod", ls="--",
                 lw=1.0, zorder=3, label="sandbar (1 sigma)" if i == 0 else None)
-    for i, ob in enumerate(o for o in scenario.obstacles if hasattr(o, "radius")):
-        ax.plot(ob.xc + ob.radius * unit[:, 0], ob.yc + ob.radius * unit[:, 1], color="crimson", ls=":", lw=1.2,
-                zorder=3, label="obstacle (APF)" if i == 0 else None)
+    for i, ob in enumerate(o for o in scenario.obstacles if hasattr(o, "xc") and hasattr(o, "yc")):
+        ax.plot(ob.xc, ob.yc, "X", color="crimson", mec="k", ms=9, zorder=6, label="obstacle (APF)" if i == 0 else None)
+        if hasattr(ob, "radius"):
+            ax.plot(ob.xc + ob.radius * unit[:, 0], ob.yc + ob.radius * unit[:, 1], color="crimson", ls=":", lw=1.2,
+                    zorder=3)
     wind = scenario.wind
     if scenario.vehicle.sails and wind is not None and wind.speed > 0:
         d = math.radians(wind.direction_deg)

@@ -131,3 +131,42 @@ def plot_time_histories(results, path, title=None, labels=None, scenario=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_overview(scenario, results, path, title=None, labels=None):
+    """The world with the paths (left) beside their time histories (right): speed,
+    controls, and the thrust against its limit; ``apf-ocp plot --histories``."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    results = list(results)
+    labels = list(labels) if labels else [r.method for r in results]
+    per = [history_rows(r, scenario) for r in results]
+    names = list(dict.fromkeys(name for rows in per for name, *_ in rows))
+    fig = plt.figure(figsize=(14, max(6.5, 1.7 * len(names) + 1.5)), layout="constrained")
+    grid = fig.add_gridspec(len(names), 2, width_ratios=[1.15, 1.0])
+    world = fig.add_subplot(grid[:, 0])
+    clipped = draw_world(world, scenario, results, labels)
+    legend_below(world, fig_level=True)
+    axes = [fig.add_subplot(grid[i, 1]) for i in range(len(names))]
+    for i, rows in enumerate(per):
+        for name, t, values, limit in rows:
+            ax = axes[names.index(name)]
+            color = STYLES[i % len(STYLES)]
+            if name.startswith("speed"):
+                ax.plot(t, values, lw=1.0, color=color)
+            else:
+                ax.step(t, values, where="post", lw=1.0, color=color)
+            if limit is not None:
+                ax.axhline(limit, color="crimson", ls="--", lw=1.0)
+                ax.text(0.99, 0.92, "limit (vehicle.accel_max)", color="crimson", fontsize=7, ha="right",
+                        va="top", transform=ax.transAxes)
+    for ax, name in zip(axes, names):
+        ax.set_ylabel(name, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle((title or scenario.name) + clipped_note(clipped), fontsize=11)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
