@@ -10,7 +10,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .model import compile_model
-from .plot_world import STYLES, clipped_note, draw_flow, draw_world, fit_axes, legend_below
+from .plot_world import STYLES, clipped_note, draw_flow, draw_world, fit_axes, flow_speed_max, legend_below
 
 ANIMATION_SUFFIXES = (".gif", ".mp4")
 #: frames of an animation at most (a time-varying current is redrawn every frame)
@@ -50,8 +50,9 @@ def animate(scenario, results, path, labels=None, fps=10, max_frames=MAX_FRAMES,
     times = np.linspace(0.0, t_end, frames)
     fig, ax = plt.subplots(figsize=(7.5, 7.0), constrained_layout=True)
     xlim, ylim, clipped = fit_axes(scenario, results, labels)
-    draw_world(ax, scenario, [], labels, t=0.0, limits=(xlim, ylim))
     steady = getattr(compile_model(scenario), "steady", True)
+    vmax = None if steady else flow_speed_max(scenario, xlim, ylim, times[::max(1, frames // 6)])
+    draw_world(ax, scenario, [], labels, t=0.0, limits=(xlim, ylim), vmax=vmax)
     flow = {"artists": None}
     boats, wakes, plans = [], [], []
     for i, (r, label) in enumerate(zip(results, labels)):
@@ -78,7 +79,7 @@ def animate(scenario, results, path, labels=None, fps=10, max_frames=MAX_FRAMES,
                     if getattr(artist, "_apf_flow", False):
                         artist.remove()
             before = set(ax.collections) | set(ax.patches)
-            draw_flow(ax, scenario, xlim, ylim, t, colorbar=False)
+            draw_flow(ax, scenario, xlim, ylim, t, colorbar=False, vmax=vmax)
             for artist in (set(ax.collections) | set(ax.patches)) - before:
                 artist._apf_flow = True
             flow["artists"] = True

@@ -13,7 +13,9 @@ import sys
 import time
 
 from .cli_solve import cmd_plot, cmd_solve
-from .cli_support import _check_output_folder, _check_output_path, _log, _probe, _progress  # noqa: F401
+from .cli_support import check_output_folder, check_output_path, log, probe, progress
+
+_progress = progress  # its old name (tests, scripts)
 from .errors import ScenarioError, caused_by_interrupt
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -107,8 +109,8 @@ def _parser() -> argparse.ArgumentParser:
 def cmd_reproduce(args) -> int:
     from .report import reproduce
 
-    _check_output_folder(args.out, "--out")
-    path = reproduce(args.out, quick=args.quick, log=_log)
+    check_output_folder(args.out, "--out")
+    path = reproduce(args.out, quick=args.quick, log=log)
     print(path)
     return EXIT_OK
 
@@ -118,8 +120,8 @@ def cmd_bench(args) -> int:
     from .benchmark import EXIT_SLOWER, default_spec_path, load_spec, run_spec
     from .results import write_text_atomic
     if args.json:
-        _check_output_path(args.json, "--json")
-    _check_output_folder(args.out, "--out")
+        check_output_path(args.json, "--json")
+    check_output_folder(args.out, "--out")
     for option, value in (("--noise", args.noise), ("--min-change", args.min_change)):
         if value is not None and not (value >= 0 and value < float("inf")):
             raise ScenarioError(f"must be a number >= 0, not {value}", option, "apf-ocp")
@@ -128,7 +130,7 @@ def cmd_bench(args) -> int:
         from .benchmark.baseline import load_baseline
         load_baseline(args.baseline)  # bad input before any work
     run = run_spec(spec, args.out, quick=args.quick, baseline=args.baseline, noise=args.noise,
-                   min_change_s=args.min_change, log=_log)
+                   min_change_s=args.min_change, log=log)
     if args.json:
         from .benchmark.output import clean_run
         write_text_atomic(args.json, json.dumps(clean_run(run), indent=1, default=str) + "\n")
@@ -137,7 +139,7 @@ def cmd_bench(args) -> int:
         return EXIT_INTERRUPTED
     b = run.get("baseline", {})
     if b.get("slower") or b.get("changed"):
-        _log(f"against {args.baseline}: {b['slower']} record(s) slower beyond the noise threshold, "
+        log(f"against {args.baseline}: {b['slower']} record(s) slower beyond the noise threshold, "
              f"{b['changed']} with a changed t_f or status")
         return EXIT_SLOWER
     return EXIT_OK
@@ -146,16 +148,16 @@ def cmd_bench(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import load_study, run_sweep
 
-    _check_output_folder(args.out, "--out")
+    check_output_folder(args.out, "--out")
     study = load_study(args.study, quick=args.quick)
     s = run_sweep(study, args.out, executor=args.executor, scheduler=args.scheduler, workers=args.workers,
                   retry_failed=args.retry_failed, keep_results=args.save_results, quiet=args.quiet,
-                  log=None if args.quiet else _log)
+                  log=None if args.quiet else log)
     if not args.quiet:
-        _log(f"ran {s['ran']} case(s) in {s['wall_s']:.1f} s ({s['throughput']:.2f}/s), skipped {s['skipped']}, "
+        log(f"ran {s['ran']} case(s) in {s['wall_s']:.1f} s ({s['throughput']:.2f}/s), skipped {s['skipped']}, "
              f"{s['errors']} error(s); {s['recorded']} of {s['cases']} recorded")
         for method, statuses in sorted(s["by_method"].items()):
-            _log(f"  {method}: " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
+            log(f"  {method}: " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
     print(os.path.join(args.out, "results.jsonl"))
     if s.get("interrupted"):
         return EXIT_INTERRUPTED
@@ -167,8 +169,8 @@ def cmd_sweep_report(args) -> int:
 
     if not os.path.isdir(args.dir):
         raise ScenarioError("is not a folder", "DIR", args.dir)
-    _probe(args.dir, "DIR", args.dir)
-    for path in sweep_report(args.dir, log=_log).values():
+    probe(args.dir, "DIR", args.dir)
+    for path in sweep_report(args.dir, log=log).values():
         print(path)
     return EXIT_OK
 
@@ -181,18 +183,18 @@ def cmd_codegen(args) -> int:
     if args.method not in codegen.METHODS:
         raise ScenarioError(f"unknown method {args.method!r} for code generation; available: "
                             f"{', '.join(codegen.METHODS)}", "--method", "apf-ocp")
-    _check_output_folder(args.out, "--out")
+    check_output_folder(args.out, "--out")
     scenario = load_scenario(args.scenario, args.overrides)
     settings = codegen.CodegenSettings(name=args.name, solver=args.solver, qpsol=args.qpsol, cc=args.cc,
                                        cflags=tuple((args.cflags or "").split()))
     manifest = codegen.generate(scenario, args.method, args.out, settings)
     size = sum(manifest.files.values())
-    _log(f"{'reused the export in' if manifest.reused else 'generated'} {args.out} ({manifest.name}, "
+    log(f"{'reused the export in' if manifest.reused else 'generated'} {args.out} ({manifest.name}, "
          f"{len(manifest.files)} files, {size / 1e3:.0f} kB of C; hash {manifest.hash[:12]})")
     if args.build or args.run:
         tic = time.perf_counter()
         binary = codegen.build(manifest, cc=args.cc, cflags=args.cflags)
-        _log(f"built {binary} in {time.perf_counter() - tic:.1f} s")
+        log(f"built {binary} in {time.perf_counter() - tic:.1f} s")
     if args.run:
         out = codegen.run_harness(manifest)
         print(json.dumps(out, indent=1))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 
-from .cli_support import PLOT_SUFFIXES, _check_output_path, _log, _progress, _same_file
+from .cli_support import PLOT_SUFFIXES, check_output_path, log, progress, same_file
 from .errors import ScenarioError
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 130
@@ -28,18 +28,18 @@ def _check_figure_outputs(outputs, inputs) -> None:
     from .animate import check_animation_path
     named = [(o, p) for o, p in outputs if p]
     for option, path in named:
-        _check_output_path(path, option)
+        check_output_path(path, option)
         if option in ("--plot", "--out", "--histories") and not path.lower().endswith(PLOT_SUFFIXES):
             raise ScenarioError("a figure file must end in .png, .pdf or .svg", option, path)
         if option == "--animate":
             check_animation_path(path)
     for i, (option, path) in enumerate(named):
         for other, earlier in named[:i]:
-            if _same_file(path, earlier):
+            if same_file(path, earlier):
                 raise ScenarioError(f"names the same file as {other}", option, path)
-        for source in inputs:
-            if os.path.exists(source) and _same_file(path, source):
-                raise ScenarioError("is an input file; writing it would destroy it", option, path)
+        for source, what in inputs:
+            if os.path.exists(source) and same_file(path, source):
+                raise ScenarioError(f"is {what}; writing it would destroy it", option, path)
 
 
 def comparison_table(results) -> str:
@@ -66,7 +66,7 @@ def draw(scenario, results, args, title) -> None:
     if getattr(args, "animate", None):
         from .animate import animate
         out = animate(scenario, results, args.animate, title=title)
-        _log(f"wrote {out['path']} ({out['frames']} frames at {out['fps']} fps)")
+        log(f"wrote {out['path']} ({out['frames']} frames at {out['fps']} fps)")
 
 
 def cmd_solve(args) -> int:
@@ -76,13 +76,13 @@ def cmd_solve(args) -> int:
 
     methods = split_methods(args.method)
     _check_figure_outputs([("--json", args.json), ("--plot", args.plot), ("--histories", args.histories),
-                           ("--animate", args.animate)], [args.scenario])
+                           ("--animate", args.animate)], [(args.scenario, "the scenario file")])
     scenario = load_scenario(args.scenario, args.overrides)
     results = []
     for method in methods:
         if method == "ocp" and not args.quiet:
-            _log(f"building the OCP NLP ({scenario.ocp.nodes} nodes)...")
-        r = solve(scenario, method, progress=_progress(args.quiet))
+            log(f"building the OCP NLP ({scenario.ocp.nodes} nodes)...")
+        r = solve(scenario, method, progress=progress(args.quiet))
         r.extra["scenario_file"] = os.path.abspath(args.scenario)  # so apf-ocp plot can draw it again
         r.extra["overrides"] = list(args.overrides)
         results.append(r)
@@ -97,14 +97,14 @@ def cmd_solve(args) -> int:
         print(text)
     if results[-1].status == "interrupted":  # Ctrl-C in a closed loop: the trajectory so far is saved
         saved = f"; the trajectory so far is in {args.json}" if args.json else ""
-        _log(f"{results[-1].message or 'interrupted'}{saved}")
+        log(f"{results[-1].message or 'interrupted'}{saved}")
         return EXIT_INTERRUPTED
     draw(scenario, results, args, title=f"{scenario.name}: {', '.join(methods)}")
     if not args.quiet:
         if len(results) > 1:
-            _log(comparison_table(results))
+            log(comparison_table(results))
         for r in results:
-            _log(r.summary())
+            log(r.summary())
     return EXIT_OK if all(r.converged for r in results) else EXIT_NOT_CONVERGED
 
 
@@ -135,7 +135,8 @@ def cmd_plot(args) -> int:
 
     if not (args.out or args.animate):
         raise ScenarioError("nothing to write: give --out FIG.png and/or --animate OUT.gif", "--out", "apf-ocp")
-    _check_figure_outputs([("--out", args.out), ("--animate", args.animate)], list(args.results))
+    _check_figure_outputs([("--out", args.out), ("--animate", args.animate)],
+                          [(p, "a result file") for p in args.results] + [(args.scenario or "", "the scenario file")])
     results = load_results(args.results)
     if args.scenario:
         scenario = load_scenario(args.scenario, args.overrides)

@@ -15,7 +15,7 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 # ---------------------------------------------------------------- output paths, checked before any work
 
 
-def _probe(folder: str, option: str, path: str) -> None:
+def probe(folder: str, option: str, path: str) -> None:
     """Create and remove a temporary file in ``folder``: the one honest test that
     it is writable (``os.access`` says yes to root, and to folders such as /proc)."""
     try:
@@ -26,7 +26,7 @@ def _probe(folder: str, option: str, path: str) -> None:
     os.unlink(tmp)
 
 
-def _check_output_path(path: str, option: str) -> None:
+def check_output_path(path: str, option: str) -> None:
     """A file the run will write (atomically: a temporary file renamed over it)."""
     if os.path.isdir(path):
         raise ScenarioError("is a directory", option, path)
@@ -35,15 +35,15 @@ def _check_output_path(path: str, option: str) -> None:
     folder = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(folder):
         raise ScenarioError(f"folder {folder} does not exist", option, path)
-    _probe(folder, option, path)
+    probe(folder, option, path)
 
 
-def _check_output_folder(path: str, option: str) -> None:
+def check_output_folder(path: str, option: str) -> None:
     """A folder the run will create if needed and write into."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise ScenarioError("exists and is not a folder", option, path)
     if os.path.isdir(path):
-        _probe(path, option, path)
+        probe(path, option, path)
         return
     parent = os.path.dirname(os.path.abspath(path))
     while parent and not os.path.exists(parent):
@@ -56,7 +56,7 @@ def _check_output_folder(path: str, option: str) -> None:
         raise ScenarioError(f"cannot create a folder in {parent}: {exc.strerror or exc}", option, path) from None
 
 
-def _same_file(a: str, b: str) -> bool:
+def same_file(a: str, b: str) -> bool:
     if os.path.exists(a) and os.path.exists(b):
         return os.path.samefile(a, b)
     return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
@@ -65,11 +65,11 @@ def _same_file(a: str, b: str) -> bool:
 # ---------------------------------------------------------------- progress
 
 
-def _log(message: str) -> None:
+def log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _duration(seconds: float) -> str:
+def duration(seconds: float) -> str:
     seconds = max(0.0, seconds)
     if seconds < 60:
         return f"{seconds:.0f} s"
@@ -78,7 +78,7 @@ def _duration(seconds: float) -> str:
     return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
 
 
-def _progress(quiet, clock=time.monotonic, interval=1.0):
+def progress(quiet, clock=time.monotonic, interval=1.0):
     """The closed loop's progress callback ``(t, t_max)``: at most one line per
     ``interval`` seconds of wall time, with an ETA from the elapsed wall time and
     t / t_max (an upper bound: a run usually ends before t_max)."""
@@ -95,10 +95,10 @@ def _progress(quiet, clock=time.monotonic, interval=1.0):
             return
         state["last"] = now
         elapsed, done = now - state["start"], t - state["t0"]
-        line = f"  ... t = {t:.1f} s of at most {t_max:g} s, {_duration(elapsed)} elapsed"
+        line = f"  ... t = {t:.1f} s of at most {t_max:g} s, {duration(elapsed)} elapsed"
         if done > 0 and t_max > t:
-            line += f", at most ~{_duration(elapsed * (t_max - t) / done)} to go"
-        _log(line)
+            line += f", at most ~{duration(elapsed * (t_max - t) / done)} to go"
+        log(line)
     return show
 
 

@@ -76,9 +76,18 @@ def fit_axes(scenario, results, labels):
     return (x0 - pad_x, x1 + pad_x), (y0 - pad_y, y1 + pad_y), clipped
 
 
-def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True):
+def flow_speed_max(scenario, xlim, ylim, times, n=24) -> float:
+    """The current's largest speed [m/s] over the view at ``times`` (an animation's one scale)."""
+    model = compile_model(scenario)
+    X, Y = np.meshgrid(np.linspace(*xlim, n), np.linspace(*ylim, n))
+    return max(float(np.max(np.hypot(*grid_eval(model.current, X, Y, t)[:2]))) for t in times)
+
+
+def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True, vmax=None):
     """The current at time t [s]: its speed as a colormap (and a colorbar), its direction
-    as streamlines.  Returns the colormap's artist (or None in still water)."""
+    as streamlines.  ``vmax`` [m/s] fixes the color scale (an animation's frames share
+    one; the colorbar then names no time).  Returns the colormap's artist (or None in
+    still water)."""
     model = compile_model(scenario)
     xs = np.linspace(*xlim, n)
     ys = np.linspace(*ylim, max(int(n * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])), 12))
@@ -90,12 +99,14 @@ def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True):
         U, V = np.where(land, np.nan, U), np.where(land, np.nan, V)
     speed = np.hypot(U, V)
     top = float(np.nanmax(speed)) if np.isfinite(speed).any() else 0.0
+    top = max(top, vmax or 0.0)
     if top <= 1e-12:
         ax.set_facecolor("#eef4fa")
         return None
     mesh = ax.contourf(X, Y, speed, levels=np.linspace(0.0, top, 21), cmap="Blues", zorder=0)
     if colorbar:
-        ax.figure.colorbar(mesh, ax=ax, shrink=0.85, pad=0.02, label=f"current speed [m/s] at t = {t:.4g} s")
+        when = "" if vmax is not None else f" at t = {t:.4g} s"
+        ax.figure.colorbar(mesh, ax=ax, shrink=0.85, pad=0.02, label=f"current speed [m/s]{when}")
     ok = np.isfinite(U) & np.isfinite(V)
     ax.streamplot(xs, ys, np.where(ok, U, 0.0), np.where(ok, V, 0.0), color="0.35", linewidth=0.6, density=0.9,
                   arrowsize=0.9, zorder=1)
@@ -147,14 +158,14 @@ def draw_paths(ax, results, labels):
                 label=path_label(r, label))
 
 
-def draw_world(ax, scenario, results=(), labels=None, t=0.0, colorbar=True, limits=None):
+def draw_world(ax, scenario, results=(), labels=None, t=0.0, colorbar=True, limits=None, vmax=None):
     """Everything on one Axes; returns the clipped paths' labels (for the title).
     ``limits`` ((x0, x1), (y0, y1)) fixes the view (default: :func:`fit_axes`)."""
     labels = list(labels) if labels else [r.method for r in results]
     xlim, ylim, clipped = fit_axes(scenario, results, labels)
     if limits is not None:
         (xlim, ylim), clipped = limits, []
-    draw_flow(ax, scenario, xlim, ylim, t, colorbar=colorbar)
+    draw_flow(ax, scenario, xlim, ylim, t, colorbar=colorbar, vmax=vmax)
     draw_features(ax, scenario, xlim, ylim)
     draw_paths(ax, results, labels)
     ax.set_xlim(*xlim)

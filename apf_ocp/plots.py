@@ -117,8 +117,8 @@ def plot_time_histories(results, path, title=None, labels=None, scenario=None):
     for r_i, rows in enumerate(per):
         for name, t, values, limit in rows:
             ax = axes[names.index(name)]
-            step = name != "speed over ground [m/s]"
-            (ax.step if step else ax.plot)(t, values, lw=1.0, label=labels[r_i], **({"where": "post"} if step else {}))
+            steps = {} if name.startswith("speed") else {"drawstyle": "steps-post"}  # controls are held
+            ax.plot(t, values, lw=1.0, label=labels[r_i], **steps)
             if limit is not None:
                 ax.axhline(limit, color="crimson", ls="--", lw=1.0, label="limit (vehicle.accel_max)")
     for ax, name in zip(axes, names):
@@ -157,7 +157,7 @@ def plot_overview(scenario, results, path, title=None, labels=None):
             if name.startswith("speed"):
                 ax.plot(t, values, lw=1.0, color=color)
             else:
-                ax.step(t, values, where="post", lw=1.0, color=color)
+                ax.plot(t, values, drawstyle="steps-post", lw=1.0, color=color)
             if limit is not None:
                 ax.axhline(limit, color="crimson", ls="--", lw=1.0)
                 ax.text(0.99, 0.92, "limit (vehicle.accel_max)", color="crimson", fontsize=7, ha="right",

@@ -16,7 +16,7 @@ from collections import Counter, defaultdict
 from ..errors import ScenarioError
 from ..results import write_text_atomic
 from .store import Appender, read_records
-from .worker import _finite, blank_record, run_group
+from .worker import finite, blank_record, run_group
 
 EXECUTORS = ("local", "dask", "serial")
 RESULT_DIR = "results"
@@ -96,7 +96,7 @@ class _Bar:
 
 def _store(out, appender, rec, keep):
     from .study import json_safe
-    rec = _finite(json_safe(rec))
+    rec = finite(json_safe(rec))
     if keep and "result" in rec:
         path = os.path.join(out, RESULT_DIR, f"{rec['case_id']}.json")
         write_text_atomic(path, json.dumps(rec.pop("result"), indent=1) + "\n")

@@ -38,13 +38,13 @@ def _scenario(path, pairs, oracle):
     return sc
 
 
-def _finite(value):
+def finite(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
+        return {k: finite(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_finite(v) for v in value]
+        return [finite(v) for v in value]
     return value
 
 
@@ -83,7 +83,7 @@ def run_case(path, case: dict, time_limit_s: float, keep_result: bool = False) -
         record.update(status="error", error=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
                                             f"({os.path.basename(last.filename)}:{last.lineno})")
     record["wall_s"] = time.perf_counter() - tic
-    return _finite(record)
+    return finite(record)
 
 
 def run_group(path, cases: list, time_limit_s: float, keep_result: bool = False) -> list:
