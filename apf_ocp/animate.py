@@ -44,45 +44,46 @@ def animate(scenario, results, path, labels=None, fps=10, max_frames=MAX_FRAMES,
 
     suffix = check_animation_path(path, "path")
     results = list(results)
+    if not results or any(len(r.trajectory.get("t", [])) == 0 for r in results):
+        raise ScenarioError("every result to animate needs a trajectory with at least one point", "results",
+                            os.fspath(path))
     labels = list(labels) if labels else [r.method for r in results]
     t_end = max((float(r.trajectory["t"][-1]) for r in results if len(r.trajectory["t"])), default=0.0)
     frames = int(max(2, min(max_frames, round(t_end * fps) + 1)))
     times = np.linspace(0.0, t_end, frames)
-    fig, ax = plt.subplots(figsize=(7.5, 7.0), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7.5, 7.6), layout="constrained")
     xlim, ylim, clipped = fit_axes(scenario, results, labels)
     steady = getattr(compile_model(scenario), "steady", True)
-    vmax = None if steady else flow_speed_max(scenario, xlim, ylim, times[::max(1, frames // 6)])
+    vmax = None if steady else flow_speed_max(scenario, xlim, ylim, times)
     draw_world(ax, scenario, [], labels, t=0.0, limits=(xlim, ylim), vmax=vmax)
-    flow = {"artists": None}
+    flow = {"artists": list(getattr(ax, "flow_artists", []))}
     boats, wakes, plans = [], [], []
     for i, (r, label) in enumerate(zip(results, labels)):
         color = STYLES[i % len(STYLES)]
         plan = r.extra.get("plan")
         if isinstance(plan, dict) and "x" in plan:  # the OCP: its plan, beside the re-simulated run
             ax.plot(plan["x"], plan["y"], ":", color=color, lw=1.2, zorder=4, label=f"{label}: plan")
+            resim = r.extra.get("resimulated")
+            if isinstance(resim, dict) and not np.allclose(resim.get("x", []), plan["x"]):
+                ax.plot(resim["x"], resim["y"], "-.", color=color, lw=1.0, zorder=4,
+                        label=f"{label}: plan re-simulated on the plant")
         wakes.append(ax.plot([], [], "-", color=color, lw=1.6, zorder=5,
                              label=f"{label}: {r.status}, t_f = {r.t_f:.2f} s")[0])
         boats.append(ax.plot([], [], "o", color=color, mec="k", ms=8, zorder=8)[0])
         replans = r.extra.get("plans") if isinstance(r.extra.get("plans"), list) else []
         plans.append((replans, ax.plot([], [], "--", color=color, lw=1.2, zorder=6,
                                        label=f"{label}: plan at each replanning" if replans else None)[0]))
-    legend_below(ax, fontsize=7)
+    legend_below(ax, fontsize=7, fig_level=True)
     head = ax.set_title(f"{title or scenario.name}: t = {t_end:.2f} s{clipped_note(clipped)}")
     fig.canvas.draw()
     fig.set_layout_engine("none")  # lay out once: every frame has the same parts
 
     def frame(k):
         t = times[k]
-        if not steady:  # the current changes in time: redraw it at this frame's time
-            if flow["artists"] is not None:
-                for artist in list(ax.collections) + list(ax.patches):
-                    if getattr(artist, "_apf_flow", False):
-                        artist.remove()
-            before = set(ax.collections) | set(ax.patches)
-            draw_flow(ax, scenario, xlim, ylim, t, colorbar=False, vmax=vmax)
-            for artist in (set(ax.collections) | set(ax.patches)) - before:
-                artist._apf_flow = True
-            flow["artists"] = True
+        if not steady:  # the current changes in time: replace it by this frame's
+            for artist in flow["artists"]:
+                artist.remove()
+            flow["artists"] = draw_flow(ax, scenario, xlim, ylim, t, colorbar=False, vmax=vmax)
         for r, boat, wake, (replans, line) in zip(results, boats, wakes, plans):
             tt = np.asarray(r.trajectory["t"], float)
             upto = tt <= t

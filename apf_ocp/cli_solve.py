@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 
 from .cli_support import PLOT_SUFFIXES, check_output_path, log, progress, same_file
 from .errors import ScenarioError
 
-EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def split_methods(text: str) -> list:
@@ -42,11 +43,15 @@ def _check_figure_outputs(outputs, inputs) -> None:
                 raise ScenarioError(f"is {what}; writing it would destroy it", option, path)
 
 
+def _num(value) -> str:
+    return f"{value:.3f}" if isinstance(value, (int, float)) and math.isfinite(value) else "n/a"
+
+
 def comparison_table(results) -> str:
     rows = [("method", "status", "t_f [s]", "x-dist [m]", "speed [m/s]", "compute [s]")]
     for r in results:
-        rows.append((r.method, r.status, f"{r.t_f:.3f}", f"{r.x_distance_from_goal:.3f}", f"{r.final_speed:.3f}",
-                     f"{r.compute.total_s:.3f}"))
+        rows.append((r.method, r.status, _num(r.t_f), _num(r.x_distance_from_goal), _num(r.final_speed),
+                     _num(r.compute.total_s)))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows)
 
@@ -78,16 +83,24 @@ def cmd_solve(args) -> int:
     _check_figure_outputs([("--json", args.json), ("--plot", args.plot), ("--histories", args.histories),
                            ("--animate", args.animate)], [(args.scenario, "the scenario file")])
     scenario = load_scenario(args.scenario, args.overrides)
-    results = []
+    results, errors = [], []
     for method in methods:
         if method == "ocp" and not args.quiet:
             log(f"building the OCP NLP ({scenario.ocp.nodes} nodes)...")
-        r = solve(scenario, method, progress=progress(args.quiet))
+        try:
+            r = solve(scenario, method, progress=progress(args.quiet))
+        except ScenarioError as err:  # this method cannot run here: the others' results are kept
+            if len(methods) == 1:
+                raise
+            errors.append(err)
+            continue
         r.extra["scenario_file"] = os.path.abspath(args.scenario)  # so apf-ocp plot can draw it again
         r.extra["overrides"] = list(args.overrides)
         results.append(r)
         if r.status == "interrupted":
             break
+    if not results:
+        raise errors[0]
     # one method: its Result's JSON object, as always; several: a JSON array of them
     text = results[0].to_json() if len(methods) == 1 else json.dumps([r.to_dict() for r in results], indent=1,
                                                                       allow_nan=False)
@@ -99,12 +112,16 @@ def cmd_solve(args) -> int:
         saved = f"; the trajectory so far is in {args.json}" if args.json else ""
         log(f"{results[-1].message or 'interrupted'}{saved}")
         return EXIT_INTERRUPTED
-    draw(scenario, results, args, title=f"{scenario.name}: {', '.join(methods)}")
+    draw(scenario, results, args, title=f"{scenario.name}: {', '.join(r.method for r in results)}")
     if not args.quiet:
         if len(results) > 1:
             log(comparison_table(results))
         for r in results:
             log(r.summary())
+    for err in errors:  # bad input for some methods: said last, exit 2, the others' results written
+        log(f"error: {err}")
+    if errors:
+        return EXIT_BAD_INPUT
     return EXIT_OK if all(r.converged for r in results) else EXIT_NOT_CONVERGED
 
 
@@ -122,12 +139,36 @@ def load_results(paths) -> list:
             raise ScenarioError("is a directory, not a result file", source=path) from None
         except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
             raise ScenarioError(f"not a result JSON: {type(exc).__name__}", source=path) from None
+        except OSError as exc:
+            raise ScenarioError(f"cannot read it: {exc.strerror or exc}", source=path) from None
         items = data if isinstance(data, list) else [data]
         if not items:
             raise ScenarioError("an empty list: no result to draw", source=path)
-        out += [Result.from_dict(d, source=f"{path}[{i}]" if isinstance(data, list) else path)
-                for i, d in enumerate(items)]
+        for i, d in enumerate(items):
+            where = f"{path}[{i}]" if isinstance(data, list) else path
+            r = Result.from_dict(d, source=where)
+            check_drawable(r, where)
+            out.append(r)
     return out
+
+
+def check_drawable(r, where) -> None:
+    """What a figure reads from a Result: its trajectory's t, x, y (numbers or null, one
+    length, at least one point), and the scenario file and overrides it names."""
+    traj = r.trajectory
+    for key in ("t", "x", "y"):
+        values = traj.get(key)
+        if not isinstance(values, list) or not all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
+                                                   for v in values):
+            raise ScenarioError("expected a list of numbers", f"trajectory.{key}", where)
+    if not traj["t"] or not (len(traj["t"]) == len(traj["x"]) == len(traj["y"])):
+        raise ScenarioError(f"t, x and y need one length of at least 1, got {len(traj['t'])}, {len(traj['x'])}, "
+                            f"{len(traj['y'])}", "trajectory", where)
+    if not isinstance(r.extra.get("scenario_file", ""), (str, type(None))):
+        raise ScenarioError("expected a file path", "scenario_file", where)
+    overrides = r.extra.get("overrides", [])
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise ScenarioError("expected a list of KEY=VALUE strings", "overrides", where)
 
 
 def cmd_plot(args) -> int:
@@ -149,7 +190,7 @@ def cmd_plot(args) -> int:
         if not path:
             raise ScenarioError("the result does not name its scenario file (it was not solved from the CLI); "
                                 "pass --scenario FILE", "--scenario", args.results[0])
-        scenario = load_scenario(path, list(overrides))
+        scenario = load_scenario(path, list(overrides) + list(args.overrides))  # --set on top of the recorded
     draw(scenario, results, args, title=f"{scenario.name}: {', '.join(r.method for r in results)}")
     for path in (args.out, args.animate):
         if path:

@@ -367,6 +367,7 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
             status, message = None, roll.detail
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
+             "resimulated": {"x": truth[:, 0].tolist(), "y": truth[:, 1].tolist()},  # the plan on the plant
              "starts": [{"guess": s.extra.get("guess", "given"), "t_f": s.t_f, "success": s.success,
                          "iterations": s.iterations, "solve_s": s.solve_s, "status": s.return_status}
                         for s in sols],

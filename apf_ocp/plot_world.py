@@ -37,7 +37,8 @@ def sandbars(field) -> list:
 
 
 def natural_box(scenario, margin=0.08):
-    """((x0, x1), (y0, y1)) [m]: start, goal and the river between its banks, with a margin."""
+    """((x0, x1), (y0, y1)) [m]: start, goal, islands, obstacles and the river between its
+    banks, with a margin; in open water at least as wide as it is tall (and back)."""
     xs = [scenario.start[0], scenario.goal[0]]
     ys = [scenario.start[1], scenario.goal[1]]
     if scenario.width is not None:
@@ -49,34 +50,49 @@ def natural_box(scenario, margin=0.08):
         r = island.radius if island.radius is not None else max(island.semi_axes)
         xs += [island.center[0] - r, island.center[0] + r]
         ys += [island.center[1] - r, island.center[1] + r]
-    dx, dy = max(xs) - min(xs) or 1.0, max(ys) - min(ys) or 1.0
-    my = margin * dy * (1.0 if scenario.width is None else 0.3)
+    for ob in scenario.obstacles:
+        if hasattr(ob, "xc") and hasattr(ob, "yc"):
+            xs.append(ob.xc)
+            ys.append(ob.yc)
+    dx, dy = max(xs) - min(xs), max(ys) - min(ys)
+    size = max(dx, dy, 1.0)
+    if scenario.width is None:  # a straight crossing in open water: a square view, not a hairline
+        cx, cy = 0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys))
+        half = 0.5 * size * (1 + 2 * margin)
+        return (min(min(xs) - margin * size, cx - half), max(max(xs) + margin * size, cx + half)), \
+            (min(min(ys) - margin * size, cy - half), max(max(ys) + margin * size, cy + half))
+    my = 0.3 * margin * dy
     return (min(xs) - margin * dx, max(xs) + margin * dx), (min(ys) - my, max(ys) + my)
+
+
+def _outside(x, y, xlim, ylim, tol=1e-6) -> bool:
+    return bool((x < xlim[0] - tol).any() or (x > xlim[1] + tol).any() or (y < ylim[0] - tol).any()
+                or (y > ylim[1] + tol).any())
 
 
 def fit_axes(scenario, results, labels):
     """((x0, x1), (y0, y1), [labels of the paths clipped]): the natural box grown to the
-    paths, but by at most CLIP_FACTOR of its size on each side."""
+    paths, but by at most CLIP_FACTOR of its size on each side; a path with points beyond
+    the final view (or not finite) is clipped."""
     (x0, x1), (y0, y1) = natural_box(scenario)
     wx, wy = x1 - x0, y1 - y0
     lo_x, hi_x, lo_y, hi_y = x0 - CLIP_FACTOR * wx, x1 + CLIP_FACTOR * wx, y0 - CLIP_FACTOR * wy, y1 + CLIP_FACTOR * wy
-    clipped = []
+    paths = []
     for r, label in zip(results, labels):
         x, y = np.asarray(r.trajectory["x"], float), np.asarray(r.trajectory["y"], float)
         ok = np.isfinite(x) & np.isfinite(y)
-        if not ok.any():
-            continue
-        x, y = x[ok], y[ok]
-        if x.min() < lo_x or x.max() > hi_x or y.min() < lo_y or y.max() > hi_y or not ok.all():
-            clipped.append(label)
-        x0, x1 = max(min(x0, x.min()), lo_x), min(max(x1, x.max()), hi_x)
-        if scenario.width is None:
-            y0, y1 = max(min(y0, y.min()), lo_y), min(max(y1, y.max()), hi_y)
+        paths.append((label, x[ok], y[ok], ok.all()))
+        if ok.any():
+            x0, x1 = max(min(x0, x[ok].min()), lo_x), min(max(x1, x[ok].max()), hi_x)
+            if scenario.width is None:
+                y0, y1 = max(min(y0, y[ok].min()), lo_y), min(max(y1, y[ok].max()), hi_y)
     pad_x, pad_y = 0.02 * (x1 - x0), (0.02 * (y1 - y0) if scenario.width is None else 0.0)
-    return (x0 - pad_x, x1 + pad_x), (y0 - pad_y, y1 + pad_y), clipped
+    xlim, ylim = (x0 - pad_x, x1 + pad_x), (y0 - pad_y, y1 + pad_y)
+    clipped = [label for label, x, y, finite in paths if not finite or _outside(x, y, xlim, ylim)]
+    return xlim, ylim, clipped
 
 
-def flow_speed_max(scenario, xlim, ylim, times, n=24) -> float:
+def flow_speed_max(scenario, xlim, ylim, times, n=16) -> float:
     """The current's largest speed [m/s] over the view at ``times`` (an animation's one scale)."""
     model = compile_model(scenario)
     X, Y = np.meshgrid(np.linspace(*xlim, n), np.linspace(*ylim, n))
@@ -86,11 +102,11 @@ def flow_speed_max(scenario, xlim, ylim, times, n=24) -> float:
 def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True, vmax=None):
     """The current at time t [s]: its speed as a colormap (and a colorbar), its direction
     as streamlines.  ``vmax`` [m/s] fixes the color scale (an animation's frames share
-    one; the colorbar then names no time).  Returns the colormap's artist (or None in
-    still water)."""
+    one; the colorbar then names no time).  Returns the artists it drew (none in still
+    water), so an animation can replace them."""
     model = compile_model(scenario)
     xs = np.linspace(*xlim, n)
-    ys = np.linspace(*ylim, max(int(n * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])), 12))
+    ys = np.linspace(*ylim, int(np.clip(n * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 12, 4 * n)))
     X, Y = np.meshgrid(xs, ys)
     uv = grid_eval(model.current, X, Y, t)
     U, V = uv[0].reshape(X.shape), uv[1].reshape(X.shape)
@@ -102,7 +118,8 @@ def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True, vmax=None):
     top = max(top, vmax or 0.0)
     if top <= 1e-12:
         ax.set_facecolor("#eef4fa")
-        return None
+        return []
+    before = set(ax.collections) | set(ax.patches)
     mesh = ax.contourf(X, Y, speed, levels=np.linspace(0.0, top, 21), cmap="Blues", zorder=0)
     if colorbar:
         when = "" if vmax is not None else f" at t = {t:.4g} s"
@@ -110,7 +127,7 @@ def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True, vmax=None):
     ok = np.isfinite(U) & np.isfinite(V)
     ax.streamplot(xs, ys, np.where(ok, U, 0.0), np.where(ok, V, 0.0), color="0.35", linewidth=0.6, density=0.9,
                   arrowsize=0.9, zorder=1)
-    return mesh
+    return [a for a in list(ax.collections) + list(ax.patches) if a not in before] + [mesh]
 
 
 def draw_features(ax, scenario, xlim, ylim):
@@ -149,13 +166,16 @@ def draw_features(ax, scenario, xlim, ylim):
 
 
 def path_label(result, label=None) -> str:
-    return f"{label or result.method}: {result.status}, t_f = {result.t_f:.2f} s"
+    t_f = result.t_f
+    when = f"{t_f:.2f} s" if isinstance(t_f, (int, float)) and math.isfinite(t_f) else "n/a"
+    return f"{label or result.method}: {result.status}, t_f = {when}"
 
 
 def draw_paths(ax, results, labels):
     for i, (r, label) in enumerate(zip(results, labels)):
-        ax.plot(r.trajectory["x"], r.trajectory["y"], "-", color=STYLES[i % len(STYLES)], lw=1.6, zorder=5,
-                label=path_label(r, label))
+        short = len(r.trajectory["x"]) < 3  # a point or two: a marker, or it is invisible
+        ax.plot(r.trajectory["x"], r.trajectory["y"], "-o" if short else "-", color=STYLES[i % len(STYLES)], lw=1.6,
+                ms=4, zorder=5, label=path_label(r, label))
 
 
 def draw_world(ax, scenario, results=(), labels=None, t=0.0, colorbar=True, limits=None, vmax=None):
@@ -165,7 +185,7 @@ def draw_world(ax, scenario, results=(), labels=None, t=0.0, colorbar=True, limi
     xlim, ylim, clipped = fit_axes(scenario, results, labels)
     if limits is not None:
         (xlim, ylim), clipped = limits, []
-    draw_flow(ax, scenario, xlim, ylim, t, colorbar=colorbar, vmax=vmax)
+    ax.flow_artists = draw_flow(ax, scenario, xlim, ylim, t, colorbar=colorbar, vmax=vmax)
     draw_features(ax, scenario, xlim, ylim)
     draw_paths(ax, results, labels)
     ax.set_xlim(*xlim)
@@ -181,7 +201,9 @@ def legend_below(ax, fontsize=7, fig_level=False):
     if fig_level:  # constrained layout makes room for an "outside" figure legend
         handles, labels = ax.get_legend_handles_labels()
         return ax.figure.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=fontsize)
-    return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=fontsize, framealpha=0.9)
+    # below the tick labels and the x label, whatever the axes' height (the pad is in font sizes)
+    return ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.2, ncol=2, fontsize=fontsize,
+                     framealpha=0.9)
 
 
 def clipped_note(clipped) -> str:

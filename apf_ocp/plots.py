@@ -28,7 +28,10 @@ def plot_trajectories(scenario, results, path, title=None, markers=None, labels=
     X, Y = np.meshgrid(np.linspace(x0, x1, 120), np.linspace(y0, y1, 120))
     phi = grid_eval(compile_model(scenario).phi, X, Y).reshape(X.shape)
     ax = axes[1]
-    cs = ax.contour(X, Y, phi, levels=15, cmap="viridis", linewidths=0.8)
+    finite = phi[np.isfinite(phi)]
+    # levels over the bulk of phi: an island's or obstacle's repulsion would take every level
+    levels = np.unique(np.percentile(finite, np.linspace(0, 92, 15))) if finite.size else 15
+    cs = ax.contour(X, Y, phi, levels=levels if np.size(levels) > 1 else 15, cmap="viridis", linewidths=0.8)
     ax.clabel(cs, fontsize=7, inline=True, fmt="%.3g")
     for i, r in enumerate(results):
         ax.plot(r.trajectory["x"], r.trajectory["y"], "-", lw=1.4, color=STYLES[i % len(STYLES)], label=labels[i])
@@ -38,6 +41,10 @@ def plot_trajectories(scenario, results, path, title=None, markers=None, labels=
                 a.plot(cmd["x"], cmd["y"], "r^", ms=2, label="commanded (no current)" if a is axes[0] else None)
     ax.plot(*scenario.start, "s", color="limegreen", mec="k", ms=8)
     ax.plot(*scenario.goal, "*", color="gold", mec="k", ms=14)
+    unit = np.c_[np.cos(np.linspace(0, 2 * np.pi, 120)), np.sin(np.linspace(0, 2 * np.pi, 120))]
+    for island in scenario.islands:
+        shore = unit @ np.linalg.inv(island.matrix).T + np.asarray(island.center)
+        ax.fill(shore[:, 0], shore[:, 1], color="sandybrown", ec="saddlebrown", zorder=3)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -82,21 +89,34 @@ def plot_panels(scenario, panels, path, title=None, commanded=False):
 def history_rows(result, scenario=None):
     """[(label, t, values, limit or None)] for a Result's time histories: the speed over
     ground, each control, and for a thrust vector its norm against vehicle.accel_max."""
-    t = np.asarray(result.trajectory["t"], float)
-    rows = [("speed over ground [m/s]", t, np.hypot(result.trajectory["vx"], result.trajectory["vy"]), None)]
+    def floats(values):
+        return np.array([np.nan if v is None else v for v in values], float)
+
+    t = floats(result.trajectory["t"])
+    rows = []
+    if "vx" in result.trajectory and "vy" in result.trajectory:
+        speed = np.hypot(floats(result.trajectory["vx"]), floats(result.trajectory["vy"]))
+    else:  # a vehicle without a velocity state: from the positions
+        speed = np.hypot(np.gradient(floats(result.trajectory["x"]), t), np.gradient(floats(result.trajectory["y"]), t)) \
+            if len(t) > 1 else np.zeros(len(t))
+    rows.append(("speed over ground [m/s]", t, speed, None))
     c = result.controls or {}
-    tc = np.asarray(c.get("t", []), float)
+    tc = floats(c.get("t", []))
     names = [k for k in c if k != "t" and len(c[k]) and len(tc)]
+
+    def held(v):  # each control holds until the next time; the last one until the end
+        v = floats(v)
+        times = tc[:len(v) + 1] if len(tc) > len(v) else np.r_[tc[:len(v)], t[-1] if len(t) else tc[-1]]
+        return times, np.r_[v, v[-1:]] if len(v) else v
+
     for name in names:
-        v = np.asarray(c[name], float)
-        rows.append((name, tc[:len(v)], v, None))
+        rows.append((name, *held(c[name]), None))
     if {"accel_x", "accel_y"} <= set(names):
         limit = getattr(getattr(scenario, "vehicle", None), "accel_max", None)
         if limit is None:
             limit = (result.settings.get("vehicle") or {}).get("accel_max")
-        norm = np.hypot(np.asarray(c["accel_x"], float), np.asarray(c["accel_y"], float))
-        rows.append(("thrust |a| [m/s^2]", tc[:len(norm)], norm,
-                     limit if limit is not None and math.isfinite(limit) else None))
+        norm = np.hypot(floats(c["accel_x"]), floats(c["accel_y"]))
+        rows.append(("thrust |a| [m/s^2]", *held(norm), limit if limit is not None and math.isfinite(limit) else None))
     return rows
 
 
@@ -114,12 +134,14 @@ def plot_time_histories(results, path, title=None, labels=None, scenario=None):
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.9 * len(names) + 0.8), sharex=True,
                              constrained_layout=True, squeeze=False)
     axes = axes.ravel()
+    limits = set()
     for r_i, rows in enumerate(per):
         for name, t, values, limit in rows:
             ax = axes[names.index(name)]
             steps = {} if name.startswith("speed") else {"drawstyle": "steps-post"}  # controls are held
-            ax.plot(t, values, lw=1.0, label=labels[r_i], **steps)
-            if limit is not None:
+            ax.plot(t, values, lw=1.0, color=STYLES[r_i % len(STYLES)], label=labels[r_i], **steps)
+            if limit is not None and (name, limit) not in limits:
+                limits.add((name, limit))
                 ax.axhline(limit, color="crimson", ls="--", lw=1.0, label="limit (vehicle.accel_max)")
     for ax, name in zip(axes, names):
         ax.set_ylabel(name, fontsize=8)

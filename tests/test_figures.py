@@ -140,3 +140,53 @@ def test_plot_needs_a_scenario_for_a_result_from_python(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "r.json"), "--out", str(tmp_path / "r.png")]) == 2
     assert "--scenario" in capsys.readouterr().err
     assert main(["plot", str(tmp_path / "r.json"), "--out", str(tmp_path / "r.png"), "--scenario", str(MOTORBOAT)]) == 0
+
+
+# ------------------------------------------------------------------ review regressions
+
+
+def test_open_water_straight_crossings_get_a_square_view_and_obstacles_are_in_it():
+    sc = apf_ocp.load_scenario(EXAMPLES / "local_minimum.toml")
+    (x0, x1), (y0, y1), _ = fit_axes(sc, [], [])
+    assert (x1 - x0) > 0.8 * (y1 - y0)
+    assert x0 < sc.obstacles[0].xc < x1 and y0 < sc.obstacles[0].yc < y1
+
+
+def test_a_path_beyond_a_bank_is_noted_as_clipped(sailboat_runs):
+    sc, runs = sailboat_runs
+    below = copy.deepcopy(runs[0])
+    below.trajectory["y"] = list(np.asarray(below.trajectory["y"]) - 60.0)
+    assert fit_axes(sc, [below], ["apf"])[2] == ["apf"]
+    assert fit_axes(sc, runs, ["apf", "ocp"])[2] == []
+
+
+def test_a_method_that_cannot_run_keeps_the_others_results(tmp_path, capsys):
+    js = tmp_path / "h.json"
+    code = main(["solve", str(EXAMPLES / "eddy_heading_boat.toml"), "--set", "ocp.nodes=20", "--method", "ocp,apf",
+                 "--json", str(js), "--quiet"])
+    assert code == 2 and "vehicle.type" in capsys.readouterr().err
+    assert [d["method"] for d in json.loads(js.read_text())] == ["ocp"]
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda d: d["trajectory"].pop("t"), "trajectory.t"),
+    (lambda d: d["trajectory"].update(x=d["trajectory"]["x"][:3]), "trajectory"),
+    (lambda d: d.update(scenario_file=5), "scenario_file"),
+    (lambda d: d.update(overrides="vehicle.accel_max=2"), "overrides"),
+])
+def test_malformed_saved_results_are_bad_input_naming_the_key(tmp_path, capsys, change, key):
+    js = tmp_path / "r.json"
+    assert main(["solve", str(MOTORBOAT), "--json", str(js), "--quiet"]) == 1
+    d = json.loads(js.read_text())
+    change(d)
+    js.write_text(json.dumps(d))
+    assert main(["plot", str(js), "--out", str(tmp_path / "r.png")]) == 2
+    err = capsys.readouterr().err
+    assert key in err and "Traceback" not in err
+
+
+def test_plot_applies_set_on_top_of_the_recorded_overrides(tmp_path, capsys):
+    js = tmp_path / "r.json"
+    assert main(["solve", str(MOTORBOAT), "--json", str(js), "--quiet"]) == 1
+    assert main(["plot", str(js), "--out", str(tmp_path / "r.png"), "--set", "bogus=1"]) == 2
+    assert "bogus" in capsys.readouterr().err
