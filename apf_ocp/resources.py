@@ -32,3 +32,9 @@ def thesis_file(name: str) -> str:
 def note_text(name: str) -> str:
     """The text of a report note template, ``apf_ocp/data/notes/<name>.md``."""
     return resources.files("apf_ocp").joinpath(f"data/notes/{name}.md").read_text()
+
+
+def cache_root() -> str:
+    """The folder for computed things worth keeping between runs: ``APF_OCP_CACHE``, else
+    ``~/.cache/apf-ocp`` (generated C in ``codegen/``, time-to-go fields in ``time_to_go/``)."""
+    return os.environ.get("APF_OCP_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "apf-ocp")

@@ -9,12 +9,14 @@ optimal path from a start, following -grad T) and ``plot``.
 
 Status (issue 13, in progress): the heading boat, the motorboat (a sustained-speed
 reduction) and the sailboat (a heading-dependent one, 45% short of its OCP) in a steady
-current; a potential (``apf.attractive = "time_to_go"``), the OCP's guess, and the
-motorboat hybrid's terminal cost (apf_ocp/guidance/terminal.py).  A sailboat reduction
-that matches its OCP and a cache on disk are not built yet.
+current; a potential (``apf.attractive = "time_to_go"``), the OCP's guess, the motorboat
+hybrid's terminal cost (apf_ocp/guidance/terminal.py), and a cache on disk keyed by the
+scenario's hash (:func:`cached_time_to_go`).  A sailboat reduction that matches its OCP is
+not built yet.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -277,11 +279,70 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
-                      knowledge_scale: float = 1.0, speed: float | None = None) -> TimeToGo:
-    """:func:`time_to_go`, computed once per scenario object, resolution, bounds, knowledge and speed."""
+                      knowledge_scale: float = 1.0, speed: float | None = None, disk: bool = True) -> TimeToGo:
+    """:func:`time_to_go`, computed once per scenario object, resolution, bounds, knowledge and
+    speed; and with ``disk``, kept in ``cache_root()/time_to_go`` under a sha256 of the resolved
+    scenario, those arguments, the package version and the package's code, so another
+    run (a sweep's worker, the next CLI call) loads it instead of solving again."""
     cache = scenario.__dict__.setdefault("_time_to_go", {})
     key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale),
            None if speed is None else float(speed))
     if key not in cache:
-        cache[key] = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale, speed=speed)
+        path = _disk_path(scenario, key) if disk else None
+        field_ = _load(path, scenario, key) if path else None
+        if field_ is None:
+            field_ = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale, speed=speed)
+            if path:
+                _save(path, field_)
+        cache[key] = field_
     return cache[key]
+
+
+def _disk_path(scenario, key):
+    import hashlib
+    import os
+    from .fingerprint import digest, tree
+    from .resources import cache_root
+    from .version import __version__
+    here = os.path.dirname(os.path.abspath(__file__))  # any change to the package's code: a new field
+    code = hashlib.sha256(b"".join(open(os.path.join(root, f), "rb").read() for root, _, names in sorted(os.walk(here))
+                                   for f in sorted(names) if f.endswith(".py"))).hexdigest()
+    try:
+        name = digest({"scenario": tree(scenario), "key": list(key), "version": __version__, "code": code})
+    except (TypeError, ValueError):  # a part that cannot be described as data: no disk cache
+        return None
+    return os.path.join(cache_root(), "time_to_go", f"{name}.npz")
+
+
+def _load(path, scenario, key):
+    """The field saved at ``path`` (None when absent or unreadable)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            xs, ys, T = data["x"], data["y"], data["values"]
+            info = json.loads(str(data["info"]))
+    except (OSError, KeyError, ValueError):
+        return None
+    resolution, bounds, knowledge_scale, speed = key
+    if speed is None:
+        speed, speed_function = sustained_speed(scenario)
+    else:
+        speed_function = None
+    info["loaded_from"] = path
+    return TimeToGo(xs, ys, T, speed, tuple(float(g) for g in scenario.goal),
+                    current=believed_current(scenario, knowledge_scale), speed_function=speed_function, info=info)
+
+
+def _save(path, field_) -> None:
+    """Written to a temporary file and renamed: a reader never sees half a field."""
+    import os
+    import tempfile
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, x=field_.x, y=field_.y, values=field_.values,
+                     info=json.dumps({k: v for k, v in field_.info.items() if isinstance(v, (int, float, str, bool))}))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError:  # a read-only home: the field is still cached in memory
+        pass

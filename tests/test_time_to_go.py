@@ -264,3 +264,24 @@ def test_the_field_goes_on_rising_outside_its_box():
     edge, beyond = ttg(0.0, ttg.y[0]), ttg(0.0, ttg.y[0] - 10.0)
     assert beyond == pytest.approx(edge + 10.0 / ttg.speed, rel=1e-6)
     assert ttg(ttg.x[-1] + 10.0, 50.0) > ttg(ttg.x[-1], 50.0)
+
+
+def test_the_field_is_cached_on_disk_by_the_scenarios_hash(tmp_path, monkeypatch):
+    """A second scenario object with the same content loads the field (same values, no
+    solve); another scenario misses; a corrupt file is solved again, not trusted."""
+    from apf_ocp.time_to_go import cached_time_to_go
+    monkeypatch.setenv("APF_OCP_CACHE", str(tmp_path))
+    path = ROOT / "problems" / "thesis" / "motorboat.toml"
+    first = cached_time_to_go(apf_ocp.load_scenario(path), resolution=8.0)
+    files = list((tmp_path / "time_to_go").glob("*.npz"))
+    assert len(files) == 1 and "loaded_from" not in first.info
+    again = cached_time_to_go(apf_ocp.load_scenario(path), resolution=8.0)
+    assert again.info["loaded_from"] == str(files[0])
+    np.testing.assert_array_equal(again.values, first.values)
+    assert float(again.at()([90.0, 50.0])) == float(first.at()([90.0, 50.0]))
+    other = cached_time_to_go(apf_ocp.load_scenario(path, ["stream.u_max=4"]), resolution=8.0)
+    assert "loaded_from" not in other.info and len(list((tmp_path / "time_to_go").glob("*.npz"))) == 2
+    files[0].write_bytes(b"not an npz")
+    redone = cached_time_to_go(apf_ocp.load_scenario(path), resolution=8.0)
+    assert "loaded_from" not in redone.info
+    np.testing.assert_array_equal(redone.values, first.values)

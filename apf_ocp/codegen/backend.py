@@ -7,10 +7,10 @@ per hash: the first run generates and compiles (seconds), later ones reuse it.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from pathlib import Path
 
+from ..resources import cache_root
 from ..errors import ScenarioError
 from .build import build
 from .exports import SOLVERS
@@ -21,7 +21,7 @@ LAW_FUNCTIONS = {"apf": ("apf_law",), "continuous": ("continuous_control",), "hy
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("APF_OCP_CACHE") or Path.home() / ".cache" / "apf-ocp") / "codegen"
+    return Path(cache_root()) / "codegen"
 
 
 def c_functions(scenario, method: str) -> dict:
