@@ -118,6 +118,7 @@ class MultipleShooting:
             stage = step(z_sym, u_sym, self.fixed_time / N, t_sym)
         stage_fn = ca.Function("stage", [z_sym, u_sym, t_sym], [stage])
         self.stage_fn = stage_fn
+        self.warm_ipopt = {}  # IPOPT options of the warm instance beyond IPOPT_WARM (set before its first use)
         state_path_fn = None
         if state_path is not None:
             dt_sym = z_sym[nx] / N if self.fixed_time is None else self.fixed_time / N
@@ -323,6 +324,7 @@ class MultipleShooting:
             opts = copy.deepcopy(self.options)
             if kind != "cold":
                 opts["ipopt"].update(IPOPT_WARM if kind == "warm" else IPOPT_SEEDED)
+                opts["ipopt"].update(self.warm_ipopt if kind == "warm" else {})  # a caller's own, last
             self._solvers[kind] = ca.nlpsol(f"ocp_{kind}" if kind != "cold" else "ocp", self.solver_name,
                                             self.nlp, opts)
             self.solver_build_s += time.perf_counter() - tic

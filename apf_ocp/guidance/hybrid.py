@@ -172,6 +172,8 @@ class SoundRH(RHUpdate):
                                     terminal_path=terminal_constraints(scenario, planner, self.relaxation),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
+        if hyb.terminal == "time_to_go":  # its plans ride a braking constraint: an adaptive barrier takes a
+            self.nlp.warm_ipopt = {"mu_strategy": "adaptive"}  # fifth fewer warm iterations (docs/time_to_go.md)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
                                     self.relaxation)
         self.function = self._build_function()
