@@ -52,7 +52,7 @@ from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Motorboat, Sailboat
 from .apf import APFGuidance
-from .terminal import terminal_constraints, terminal_cost
+from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 
 #: the RH update's own success test: primal violation and |grad L|_inf at the returned point
 KKT_PRIMAL_TOL = 1e-5
@@ -157,7 +157,8 @@ class SoundRH(RHUpdate):
             path = vehicle.path_constraints
         step = step_function(dyn, 2, "rh_step")
 
-        cost_to_go = terminal_cost(scenario, planner, self.relaxation)
+        terms = time_to_go_terms(scenario, planner, self.relaxation)  # one field evaluation for cost and constraints
+        cost_to_go = terminal_cost(scenario, planner, self.relaxation, terms)
 
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
             return hyb.progress_weight * 0.1 * ca.sqrt(ca.sumsqr(xk[:2] - p[nx:nx + 2]) + 1e-2)
@@ -169,7 +170,7 @@ class SoundRH(RHUpdate):
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=path_constraints(scenario.islands, step),
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
-                                    terminal_path=terminal_constraints(scenario, planner, self.relaxation),
+                                    terminal_path=terminal_constraints(scenario, planner, self.relaxation, terms),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
         if hyb.terminal == "time_to_go":  # its plans ride a braking constraint: an adaptive barrier takes a

@@ -88,16 +88,25 @@ def terminal_speed(scenario) -> float:
     return TERMINAL_SPEED_FACTOR * math.sqrt(vehicle.accel_max * d)
 
 
-class _TimeToGoTerms:
-    """The terminal state's distance, closing speed and heading from the field (SX)."""
+class TimeToGoTerms:
+    """The terminal state's distance, closing speed and heading from the field (SX).  The
+    cost and the constraints share one instance, so the NLP evaluates the field once."""
 
     def __init__(self, scenario, planner, relaxation):
         hyb = scenario.hybrid
         self.scenario, self.planner, self.relaxation, self.nx = scenario, planner, relaxation, planner.nx
         self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario))
         self.cell = float(self.field.x[1] - self.field.x[0])
+        self._last = None  # (xN, p, terms) of the last call
 
     def __call__(self, xN, p):
+        if self._last is not None and self._last[0] is xN and self._last[1] is p:
+            return self._last[2]
+        terms = self._terms(xN, p)
+        self._last = (xN, p, terms)
+        return terms
+
+    def _terms(self, xN, p):
         nx, field, hyb = self.nx, self.field, self.scenario.hybrid
         r, goal, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
         ground = xN[2:4] + self.planner.planner_current(r, tN)
@@ -116,12 +125,18 @@ class _TimeToGoTerms:
                     blend=blend, accel=accel)
 
 
-def terminal_cost(scenario, planner, relaxation=None):
+def time_to_go_terms(scenario, planner, relaxation=None):
+    """The :class:`TimeToGoTerms` the cost and the constraints share, or None for another terminal."""
+    return TimeToGoTerms(scenario, planner, relaxation) if scenario.hybrid.terminal == "time_to_go" else None
+
+
+def terminal_cost(scenario, planner, relaxation=None, terms=None):
     """``cost(x_N, p)`` for :class:`~apf_ocp.transcription.MultipleShooting`, p = [x, goal,
-    t0]: the cost-to-go at the horizon's end t0 + h (see the module docstring)."""
+    t0]: the cost-to-go at the horizon's end t0 + h (see the module docstring); ``terms``
+    the shared :func:`time_to_go_terms`."""
     hyb, nx = scenario.hybrid, planner.nx
     if hyb.terminal == "time_to_go":
-        terms = _TimeToGoTerms(scenario, planner, relaxation)
+        terms = terms or TimeToGoTerms(scenario, planner, relaxation)
 
         def time_left(xN, p):
             q = terms(xN, p)
@@ -139,11 +154,11 @@ def terminal_cost(scenario, planner, relaxation=None):
     return cost
 
 
-def terminal_constraints(scenario, planner, relaxation=None):
+def terminal_constraints(scenario, planner, relaxation=None, terms=None):
     """``g(x_N, p) <= 0`` for the time-to-go terminal (module docstring), else None."""
     if scenario.hybrid.terminal != "time_to_go":
         return None
-    terms = _TimeToGoTerms(scenario, planner, relaxation)
+    terms = terms or TimeToGoTerms(scenario, planner, relaxation)
 
     def g(xN, p):
         q = terms(xN, p)

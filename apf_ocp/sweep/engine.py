@@ -129,9 +129,7 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
     tic = time.perf_counter()
     try:
         with Appender(out) as appender:
-            if not groups:
-                pass
-            elif executor == "serial":
+            if groups and executor == "serial":
                 tic = time.perf_counter()
                 for gid in sorted(groups):
                     for rec in run_group(study.scenario_path, groups[gid], study.time_limit_s, keep_results):
@@ -139,7 +137,7 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
                         summary["ran"] += 1
                         summary["errors"] += rec["error"] is not None
                         bar.update(1)
-            else:
+            elif groups:
                 distributed = _dask()
                 if executor == "local":
                     cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,

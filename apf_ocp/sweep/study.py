@@ -147,7 +147,7 @@ class Study:
             sc = scenario_from_dict(apply_overrides(base, list(pairs)), source=self.scenario_path)
         except ScenarioError as err:
             raise ScenarioError(f"{err.problem} in {where}", err.key, self.scenario_path) from None
-        return resolved(sc, variant)
+        return resolved(sc, variant.oracle)
 
 
 def json_safe(value):
@@ -161,9 +161,9 @@ def json_safe(value):
     return value
 
 
-def resolved(scenario, variant: Variant):
+def resolved(scenario, oracle: bool):
     """The scenario a variant runs: with ``oracle``, its forecast dropped."""
-    return scenario.replace(planner_current=None) if variant.oracle else scenario
+    return scenario.replace(planner_current=None) if oracle else scenario
 
 
 class _Typed:

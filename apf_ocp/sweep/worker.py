@@ -25,13 +25,13 @@ class CaseTimeLimit(Exception):
 
 def _scenario(path, pairs, oracle):
     from ..scenario_file import apply_overrides, read_toml, scenario_from_dict
-    from .study import Variant, resolved
+    from .study import resolved
     key = (path, repr(pairs), oracle)
     if key in _scenarios:
         _scenarios.move_to_end(key)
         return _scenarios[key]
     sc = scenario_from_dict(apply_overrides(read_toml(path), [tuple(p) for p in pairs]), source=path)
-    sc = resolved(sc, Variant(label="", method="", oracle=oracle))
+    sc = resolved(sc, oracle)
     _scenarios[key] = sc
     while len(_scenarios) > SCENARIO_CACHE:
         _scenarios.popitem(last=False)
