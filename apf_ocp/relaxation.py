@@ -79,3 +79,21 @@ def push_circle(wind):
         wrapped = ca.atan2(ca.sin(phi - beta), ca.cos(phi - beta))
         return 0.5 * (beta + wrapped + beta)
     return center, 0.5 * wind.speed, sail_angle
+
+
+def line_exits(center, radius: float, drag: float, direction, samples: int = 5):
+    """(a+, a-) [m/s^2]: where the line through the origin along the unit vector
+    ``direction`` (CasADi) leaves the sailboat's effect set, forwards and backwards:
+    the capsule of the push disk (``radius`` about ``center``) swept down by the drag
+    0..``drag`` along -y.  Its exit is the farthest of the disks about center - delta (0, 1),
+    delta sampled over [0, drag] (a slight under-estimate between the samples)."""
+    ends = []
+    for sign in (1.0, -1.0):
+        e, exits = sign * direction, []
+        for k in range(samples):
+            c = ca.DM(center) - ca.DM([0.0, drag * k / max(samples - 1, 1)])
+            b = ca.dot(e, c)
+            disc = b ** 2 - float(ca.sumsqr(c)) + radius ** 2
+            exits.append(ca.if_else(disc > 0, b + ca.sqrt(ca.fmax(disc, 1e-12)), 0))
+        ends.append(ca.fmax(ca.mmax(ca.vertcat(*exits)), 0.02 * radius))
+    return ends[0], ends[1]

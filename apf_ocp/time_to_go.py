@@ -71,7 +71,8 @@ class TimeToGo:
             # at the boat's speed, so T keeps rising away from the goal
             inside = ca.vertcat(ca.fmin(ca.fmax(r[0], float(self.x[0])), float(self.x[-1])),
                                 ca.fmin(ca.fmax(r[1], float(self.y[0])), float(self.y[-1])))
-            beyond = ca.sqrt(ca.sumsqr(r - inside) + 1e-12) - 1e-6
+            eps = 0.1 * self.resolution  # smooth across the border (a goal may lie on it, as on a bank)
+            beyond = ca.sqrt(ca.sumsqr(r - inside) + eps ** 2) - eps
             self._cache["at"] = ca.Function("T", [r], [spline(inside) + beyond / self.speed], ["r"], ["T"])
         return self._cache["at"]
 

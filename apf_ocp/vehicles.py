@@ -18,7 +18,7 @@ import numpy as np
 from .checks import number as _number
 from .errors import ScenarioError
 from .fields import Wind
-from .relaxation import Relaxation, push_circle
+from .relaxation import Relaxation, line_exits, push_circle
 
 INF = math.inf
 #: the weakest wind [m/s] a sailboat's OCP is planned in (a millimetre a second moves no boat)
@@ -125,6 +125,11 @@ class Vehicle:
         """The best deceleration [m/s^2] along the unit vector ``direction`` (CasADi)."""
         raise NotImplementedError(f"{self.kind} has no braking bound")
 
+    def line_accel(self, direction, relaxation=None):
+        """(a+, a-) [m/s^2]: the largest acceleration and deceleration along the unit
+        vector ``direction`` with none across it, i.e. on a straight line (CasADi)."""
+        raise NotImplementedError(f"{self.kind} has no straight-line bound")
+
 
 def _spread_sail(vehicle, control, k, wind):
     """The k-th multi-start's sail angle, spread over the sail's range."""
@@ -198,6 +203,10 @@ class Motorboat(Vehicle):
     def braking_accel(self, direction, relaxation=None):
         return self.accel_max if math.isfinite(self.accel_max) else 1e6
 
+    def line_accel(self, direction, relaxation=None):
+        a = self.braking_accel(direction)
+        return a, a
+
 
 @dataclass(frozen=True)
 class Sailboat(Vehicle):
@@ -264,6 +273,9 @@ class Sailboat(Vehicle):
         # max over the push disk of -w.e is R - c.e; the drag adds D_max along -y
         c = ca.DM(relaxation.center)
         return relaxation.radius - ca.dot(c, direction) + self.drag_max * ca.fmax(0, direction[1])
+
+    def line_accel(self, direction, relaxation=None):
+        return line_exits(relaxation.center, relaxation.radius, self.drag_max, direction)
 
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0 or wind.varies:

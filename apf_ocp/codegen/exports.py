@@ -23,7 +23,8 @@ import numpy as np
 from ..errors import ScenarioError
 from ..guidance.apf import FLAGS, MEMORY, APFGuidance, initial_memory
 from ..guidance.continuous import ContinuousGuidance
-from ..guidance.hybrid import KKT_DUAL_TOL, KKT_PRIMAL_TOL, HybridGuidance
+from ..guidance.hybrid import HybridGuidance
+from ..guidance.rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 from ..model import RK4_SUBSTEPS, compile_model
 from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, strategy
 from ..initial_guess import guesses

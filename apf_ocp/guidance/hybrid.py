@@ -42,7 +42,7 @@ from dataclasses import asdict
 import casadi as ca
 import numpy as np
 
-from ..discretization import parabolic_part, parabolic_stream_step, step_function
+from ..discretization import step_function
 from ..domain import grid_bounds
 from ..errors import ScenarioError
 from ..initial_guess import apf_plan_guess
@@ -50,80 +50,14 @@ from ..islands import path_constraints
 from ..model import compile_model
 from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
-from ..vehicles import Motorboat, Sailboat
+from ..vehicles import Sailboat
 from .apf import APFGuidance
+from .rh_update import RHUpdate, solver_options
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
+from .thesis_rh import ThesisRH
 
-#: the RH update's own success test: primal violation and |grad L|_inf at the returned point
-KKT_PRIMAL_TOL = 1e-5
-KKT_DUAL_TOL = 1e-3
 #: the most APF steps one fallback may take (hybrid.step / apf.dt)
 MAX_FALLBACK_STEPS = 1e5
-
-
-def solver_options(hyb) -> dict:
-    """The RH NLP's solver options beyond the defaults: IPOPT's wall-time cap,
-    sqpmethod's QP solver (``hybrid.qpsol``)."""
-    if hyb.solver == "ipopt":
-        return {"ipopt": {"max_wall_time": hyb.time_budget_s}}
-    if hyb.solver == "sqpmethod":
-        qp = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-              "daqp": {"error_on_fail": False}, "osqp": {"error_on_fail": False, "osqp": {"verbose": False}}}
-        return {"qpsol": hyb.qpsol, "qpsol_options": qp[hyb.qpsol]}
-    # fatrop: a lower starting barrier than its default 0.1 (measured: a fifth fewer iterations, same plans)
-    return {"fatrop": {"mu_init": 1e-3}}
-
-
-class RHUpdate:
-    """One receding-horizon update as one CasADi Function, ``self.function``:
-
-    ``(x, w, lam_w, lam_g, warm, t) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
-
-    x the measured state at time t [s] (the plan sees the fields at the future
-    times of its horizon, t + k h/N); w, lam_w, lam_g the previous plan and its multipliers
-    (shifted inside when ``warm`` = 1; when 0 the update starts from its own
-    first guess, the APF's rollout, and ignores them); u (nu x applied)
-    the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
-    passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
-    |grad L|_inf <= KKT_DUAL_TOL).  No NumPy runs inside it, so it can be
-    code-generated with solvers that support it.
-    """
-
-    def parameters(self, x, t=0.0):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def first_guess(self, x, t=0.0) -> np.ndarray:  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def solver_stats(self, warm: int) -> dict:
-        """The NLP solver's stats from the last call of ``function`` with that ``warm``."""
-        try:
-            return self.branches[int(warm)].stats()
-        except RuntimeError:  # not evaluated yet
-            return {}
-
-    def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm_solve, cold_solve):
-        """Wrap cold and warm solves (each (x, w, lam_w, lam_g, t) -> outputs) in one switch Function."""
-        kkt = self.nlp.kkt_function()
-        branches = []
-        for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
-            sol = solve()
-            w, lw, lg = sol["x"], sol["lam_x"], sol["lam_g"]
-            viol, dual = kkt(w, p, lw, lg)
-            finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
-            ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
-            u, dt = applied_u(w), applied_dt(w)
-            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t],
-                                        [u, dt, w, lw, lg, ok, viol, dual]))
-        self.branches = branches  # their stats() hold the last solve's (iterations, status)
-        switch = ca.Function.conditional("rh_switch", [branches[0]], branches[1])
-        xs, ws = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.nlp.nw)
-        lws, lgs, warm = ca.MX.sym("lam_w", self.nlp.nw), ca.MX.sym("lam_g", self.nlp.ng), ca.MX.sym("warm")
-        ts = ca.MX.sym("t")
-        outs = switch(warm, xs, ws, lws, lgs, ts)
-        names = ["u", "dt", "w_opt", "lam_w_opt", "lam_g_opt", "ok", "primal_violation", "dual_residual"]
-        return ca.Function("rh_update", [xs, ws, lws, lgs, warm, ts], outs,
-                           ["x", "w", "lam_w", "lam_g", "warm", "t"], names)
 
 
 class SoundRH(RHUpdate):
@@ -218,84 +152,6 @@ class SoundRH(RHUpdate):
         return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm, cold)
 
 
-class ThesisRH(RHUpdate):
-    """Listing B.8's NLP: free tf, delta-v per step bounded, terminal constraint at
-    the APF's intermediate state (the APF rolled out, inside the update Function,
-    in a current-free planner); cold-started every update, as the Listing."""
-
-    def __init__(self, scenario):
-        tic = time.perf_counter()
-        hyb = scenario.hybrid
-        self.scenario = scenario
-        if not isinstance(scenario.vehicle, Motorboat):
-            raise ScenarioError('the "thesis" formulation is Listing B.8\'s motorboat', "hybrid.formulation",
-                                scenario.source)
-        stream = parabolic_part(scenario.current)
-        if stream is None or not compile_model(scenario, knowledge_scale=hyb.knowledge_scale).steady:
-            raise ScenarioError('the "thesis" formulation (Listing B.8) needs a steady parabolic stream',
-                                "hybrid.formulation", scenario.source)
-        self.apf_planner = compile_model(scenario, knowledge_scale=0.0)  # Listing B.8: U_max = 0 in its APF
-        self.nx = 4
-        h, vrm = stream.width, hyb.knowledge_scale * stream.u_max
-        x, dv, dT, t = ca.SX.sym("x", 4), ca.SX.sym("dv", 2), ca.SX.sym("dT"), ca.SX.sym("t")
-        x_next = parabolic_stream_step(x, dv[0] / dT, dv[1] / dT, dT, h, vrm)  # Listing B.8's EOM (steady)
-        step = ca.Function("listing_b8_step", [x, dv, dT, t], [x_next])
-        m = hyb.thesis_dv_max
-        self.N = hyb.nodes
-        self.nlp = MultipleShooting(step, 4, 2, self.N, lbu=[-m, -m], ubu=[m, m], t_min=1e-6, t_max=30.0,
-                                    terminal="fixed", solver=hyb.solver, max_iter=hyb.max_iter, tol=1e-6)
-        self.rollout = self._rollout_function()
-        self.function = self._build_function()
-        self.build_s = time.perf_counter() - tic
-
-    def _rollout_function(self) -> ca.Function:
-        """x -> states (4 x N+1): Listing B.8's APF(), K = apf.gain, |dv| <= thesis_dv_max, no current."""
-        sc, hyb = self.scenario, self.scenario.hybrid
-        x0 = ca.SX.sym("x", 4)
-        xs = [x0]
-        for _ in range(self.N):
-            xk = xs[-1]
-            dv = -sc.apf.gain * self.apf_planner.grad_phi(xk[:2]) - xk[2:4]
-            n = ca.norm_2(dv)
-            dv = ca.if_else(n > hyb.thesis_dv_max, dv * hyb.thesis_dv_max / n, dv)
-            xs.append(self.apf_planner.planner_step(xk, dv / sc.apf.dt, sc.apf.dt, 0.0))  # a steady stream
-        return ca.Function("listing_b8_apf", [x0], [ca.horzcat(*xs)], ["x"], ["states"])
-
-    def parameters(self, x, t=0.0):
-        return np.concatenate([x, np.asarray(self.rollout(x))[:, -1], [t]])
-
-    def first_guess(self, x, t=0.0) -> np.ndarray:
-        return np.zeros(self.nlp.nw)  # the update rolls out its own guess
-
-    def _build_function(self) -> ca.Function:
-        nlp, hyb = self.nlp, self.scenario.hybrid
-        n = hyb.applied
-        x, w_in, t = ca.MX.sym("x", 4), ca.MX.sym("w", nlp.nw), ca.MX.sym("t")
-        lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
-        roll = self.rollout(x)
-        p = ca.vertcat(x, roll[:, -1], t)
-        w0 = []  # the rollout as the guess: its states, its delta-v per step, T = N apf.dt
-        T = self.N * self.scenario.apf.dt
-        for k in range(self.N + 1):
-            w0 += [roll[:, k], T]
-            if k < self.N:
-                w0.append(roll[2:4, k + 1] - roll[2:4, k])
-        w0 = ca.vertcat(*w0)
-        bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-
-        def cold():
-            return nlp.solver(x0=w0, **bounds)
-
-        def applied_u(w):  # thrust = delta-v / step length, as Listing B.8 applies it
-            dT = w[nlp.x_slice(0).stop] / self.N
-            return ca.horzcat(*[w[nlp.u_slice(k)] / dT for k in range(n)])
-
-        def applied_dt(w):
-            return ca.DM.ones(n) * (w[nlp.x_slice(0).stop] / self.N)
-
-        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, cold, cold)
-
-
 class HybridGuidance(Law):
     """The RH-APF hybrid as a law ``law(t, x) -> u`` (see the module docstring): it
     keeps the current plan's controls and replans when they run out."""
@@ -320,7 +176,8 @@ class HybridGuidance(Law):
         if "rh_update" in functions:  # e.g. generated C (apf_ocp.codegen)
             self.rh.function = functions["rh_update"]
         self.build_s = time.perf_counter() - tic
-        self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0}
+        self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
+                         "cold_retries": 0}
         self.compute_times = []
         self.iterations = 0
         self.hold = scenario.hybrid.dt
@@ -338,11 +195,11 @@ class HybridGuidance(Law):
             args, warm = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
         else:
             args, warm = self._previous, 1
-        try:
-            u, dt, w, lam_w, lam_g, ok, _, _ = rh.function(x, *args, warm, t)
-            ok = bool(int(ok))
-        except RuntimeError:
-            ok = False
+        u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
+        if not ok and warm:  # a warm start can lead the solver astray: start once more from the APF's rollout
+            self.counters["cold_retries"] += 1
+            warm = 0
+            u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
         elapsed = time.perf_counter() - tic
         self.compute_times.append(elapsed)
         self.counters["updates"] += 1
@@ -360,6 +217,14 @@ class HybridGuidance(Law):
         states = rh.nlp.unpack(self._previous[0])[0]
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+
+    def _solve(self, x, args, warm, t):
+        """One call of the RH update: (u, dt, w, lam_w, lam_g, ok)."""
+        try:
+            u, dt, w, lam_w, lam_g, ok, _, _ = self.rh.function(x, *args, warm, t)
+            return u, dt, w, lam_w, lam_g, bool(int(ok))
+        except RuntimeError:
+            return None, None, None, None, None, False
 
     def warnings(self):
         c = self.counters

@@ -32,7 +32,7 @@ import casadi as ca
 
 from ..errors import ScenarioError
 from ..time_to_go import cached_time_to_go
-from ..vehicles import Motorboat
+from ..vehicles import Motorboat, Sailboat
 
 #: the time-to-go terminal's braking, as a fraction of the vehicle's (measured on the Table 3.4
 #: motorboat: 0.85 arrives too fast at U_max = 10, 0.75 costs 1% of t_f)
@@ -42,6 +42,9 @@ TIME_TO_GO_BRAKE = 0.8
 TERMINAL_SPEED_FACTOR = 0.75
 #: the radius, in field cells, of the blend into the straight line near the goal
 GOAL_BLEND = 3.0
+#: the distance to the goal is sqrt(|g - r|^2 + (GOAL_SMOOTHING cells)^2): the cost's square root
+#: of it would otherwise have an infinite slope at the goal, where a plan that reaches it ends
+GOAL_SMOOTHING = 0.1
 
 
 def braking_speed(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
@@ -68,24 +71,39 @@ def desired_velocity(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
     return -grad / ng * speed
 
 
-def double_integrator_time(distance, closing, accel):
-    """(2 sqrt(a d + s^2/2) - s) / a [s]: the minimum time to come to rest at ``distance``
-    d [m] ahead, closing at ``closing`` s [m/s], with |acceleration| <= ``accel`` a [m/s^2]
-    on a line (accelerate, then brake).  Exact while s^2 <= 2 a d or s <= 0; beyond, an
-    under-estimate (the terminal constraints keep the NLP out of there)."""
+def double_integrator_time(distance, closing, accel, brake=None):
+    """The minimum time [s] to come to rest at ``distance`` d [m] ahead, closing at
+    ``closing`` s [m/s], on a line: accelerate at ``accel`` a+ [m/s^2] to the peak speed
+    v_p, then brake at ``brake`` a- (default a+), with
+    v_p^2 = (2 d a+ a- + s^2 a-) / (a+ + a-) and t = (v_p - s) / a+ + v_p / a-; for
+    a+ = a- = a that is (2 sqrt(a d + s^2/2) - s) / a.  Exact while s^2 <= 2 a- d or
+    s <= 0; beyond, an under-estimate (the terminal constraints keep the NLP out of there)."""
     d = ca.fmax(distance, 0)
-    return (2 * ca.sqrt(accel * d + closing ** 2 / 2 + 1e-9) - closing) / accel
+    if brake is None:
+        return (2 * ca.sqrt(accel * d + closing ** 2 / 2 + 1e-9) - closing) / accel
+    peak = ca.sqrt((2 * d * accel * brake + closing ** 2 * brake) / (accel + brake) + 1e-9)
+    return (peak - closing) / accel + peak / brake
 
 
 def terminal_speed(scenario) -> float:
-    """V [m/s] of the time-to-go terminal's field (module docstring)."""
+    """V [m/s] of the time-to-go terminal's field: TERMINAL_SPEED_FACTOR of the peak speed
+    sqrt(2 D a+ a- / (a+ + a-)) of a rest-to-rest crossing of the start-goal distance D
+    (sqrt(a D) for the motorboat), a+ and a- along the start-goal line."""
     vehicle = scenario.vehicle
-    if not isinstance(vehicle, Motorboat) or not math.isfinite(vehicle.accel_max):
-        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat with bounded thrust so far (the '
-                            "sailboat plans in push space, and its field's speed depends on the heading)",
-                            "hybrid.terminal", scenario.source)
-    d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
-    return TERMINAL_SPEED_FACTOR * math.sqrt(vehicle.accel_max * d)
+    relaxation = vehicle.relaxation(scenario.wind) if isinstance(vehicle, Sailboat) else None
+    if not ((isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max))
+            or (isinstance(vehicle, Sailboat) and relaxation is not None)):
+        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat with bounded thrust and the sailboat '
+                            "in a steady wind", "hybrid.terminal", scenario.source)
+    (ax_, ay), (bx, by) = scenario.start, scenario.goal
+    d = math.hypot(bx - ax_, by - ay)
+    if d <= 0:
+        raise ScenarioError("the time-to-go terminal needs a goal away from the start", "mission.goal", scenario.source)
+    up, down = (float(a) for a in vehicle.line_accel(ca.DM([(bx - ax_) / d, (by - ay) / d]), relaxation))
+    if min(up, down) <= 0:
+        raise ScenarioError("the vehicle cannot both speed up and brake along the start-goal line: the time-to-go "
+                            "terminal has no crossing speed", "hybrid.terminal", scenario.source)
+    return TERMINAL_SPEED_FACTOR * math.sqrt(2 * d * up * down / (up + down))
 
 
 class TimeToGoTerms:
@@ -97,6 +115,8 @@ class TimeToGoTerms:
         self.scenario, self.planner, self.relaxation, self.nx = scenario, planner, relaxation, planner.nx
         self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario))
         self.cell = float(self.field.x[1] - self.field.x[0])
+        (ax_, ay), (bx, by) = scenario.start, scenario.goal
+        self.approach = ca.DM([bx - ax_, by - ay]) / math.hypot(bx - ax_, by - ay)
         self._last = None  # (xN, p, terms) of the last call
 
     def __call__(self, xN, p):
@@ -112,17 +132,21 @@ class TimeToGoTerms:
         ground = xN[2:4] + self.planner.planner_current(r, tN)
         T = field.at()(r)
         grad = ca.gradient(T, r)
-        heading = -grad / ca.sqrt(ca.sumsqr(grad) + 1e-12)
-        rho = ca.sqrt(ca.sumsqr(goal - r) + 1e-6)
+        # |grad T| is about 1/V away from the goal and 0 at it: normalize smoothly there
+        heading = -grad / ca.sqrt(ca.sumsqr(grad) + (0.05 / field.speed) ** 2)
+        rho = ca.sqrt(ca.sumsqr(goal - r) + (GOAL_SMOOTHING * self.cell) ** 2)  # smooth at the goal itself
         line = (goal - r) / rho
         blend = ca.exp(-(rho / (GOAL_BLEND * self.cell)) ** 2)
         distance = blend * rho + (1 - blend) * field.speed * T
         closing = blend * ca.dot(line, ground) + (1 - blend) * (-field.speed * ca.dot(grad, ground))
-        n = blend * line + (1 - blend) * heading
-        n = n / ca.sqrt(ca.sumsqr(n) + 1e-12)
-        accel = self.scenario.vehicle.braking_accel(n, self.relaxation) * TIME_TO_GO_BRAKE
+        # at the goal itself neither gives a direction: there n turns to the start-goal line
+        n = blend * line + (1 - blend) * heading + 0.05 * self.approach
+        n = n / ca.sqrt(ca.sumsqr(n) + 1e-6)
+        vehicle = self.scenario.vehicle
+        accel, brake = (a * TIME_TO_GO_BRAKE for a in vehicle.line_accel(n, self.relaxation))
+        stop = vehicle.braking_accel(n, self.relaxation) * TIME_TO_GO_BRAKE  # braking on a curve, too
         return dict(r=r, ground=ground, water=xN[2:4], distance=distance, closing=closing, heading=n,
-                    blend=blend, accel=accel)
+                    blend=blend, accel=accel, brake=brake, stop=stop)
 
 
 def time_to_go_terms(scenario, planner, relaxation=None):
@@ -140,10 +164,11 @@ def terminal_cost(scenario, planner, relaxation=None, terms=None):
 
         def time_left(xN, p):
             q = terms(xN, p)
-            a, water, n = q["accel"], q["water"], q["heading"]
+            water, n = q["water"], q["heading"]
             across = water - ca.dot(water, n) * n
-            sideways = (1 + math.sqrt(2)) * ca.sqrt(ca.sumsqr(across) + 1e-6) / a
-            return ca.sqrt(double_integrator_time(q["distance"], q["closing"], a) ** 2 + sideways ** 2)
+            sideways = (1 + math.sqrt(2)) * ca.sqrt(ca.sumsqr(across) + 1e-6) / ca.fmin(q["accel"], q["brake"])
+            along = double_integrator_time(q["distance"], q["closing"], q["accel"], q["brake"])
+            return ca.sqrt(along ** 2 + sideways ** 2)
         return time_left
 
     def cost(xN, p):
@@ -162,11 +187,15 @@ def terminal_constraints(scenario, planner, relaxation=None, terms=None):
 
     def g(xN, p):
         q = terms(xN, p)
-        a, d, s, r, v = q["accel"], q["distance"], q["closing"], q["r"], q["ground"]
+        a, d, s, r, v = q["brake"], q["distance"], q["closing"], q["r"], q["ground"]
+        speed = ca.sqrt(ca.sumsqr(v) + 1e-2)  # smooth at rest
+        against = scenario.vehicle.braking_accel(v / speed, relaxation) * TIME_TO_GO_BRAKE
         rows = [s * ca.sqrt(s ** 2 + 1e-4) - 2 * a * d,          # it can stop before the goal
-                q["blend"] * (ca.sumsqr(v) - 2 * a * d)]         # ... in every direction near it
+                q["blend"] * (ca.sumsqr(v) - 2 * against * d)]   # ... in every direction near it
         if scenario.width is not None:                           # ... and before either bank
             vy = v[1] * ca.sqrt(v[1] ** 2 + 1e-4)
-            rows += [vy - 2 * a * (scenario.width - r[1]), -vy - 2 * a * r[1]]
+            north, south = (scenario.vehicle.braking_accel(ca.DM(e), relaxation) * TIME_TO_GO_BRAKE
+                            for e in ([0.0, 1.0], [0.0, -1.0]))
+            rows += [vy - 2 * north * (scenario.width - r[1]), -vy - 2 * south * r[1]]
         return ca.vertcat(*rows)
     return g

@@ -1,0 +1,76 @@
+"""One receding-horizon update as one CasADi Function (:class:`RHUpdate`), the base of
+the hybrid's sound and thesis formulations, and the solver options they share."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+#: the RH update's own success test: primal violation and |grad L|_inf at the returned point
+KKT_PRIMAL_TOL = 1e-5
+KKT_DUAL_TOL = 1e-3
+
+
+def solver_options(hyb) -> dict:
+    """The RH NLP's solver options beyond the defaults: IPOPT's wall-time cap,
+    sqpmethod's QP solver (``hybrid.qpsol``)."""
+    if hyb.solver == "ipopt":
+        return {"ipopt": {"max_wall_time": hyb.time_budget_s}}
+    if hyb.solver == "sqpmethod":
+        qp = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+              "daqp": {"error_on_fail": False}, "osqp": {"error_on_fail": False, "osqp": {"verbose": False}}}
+        return {"qpsol": hyb.qpsol, "qpsol_options": qp[hyb.qpsol]}
+    # fatrop: a lower starting barrier than its default 0.1 (measured: a fifth fewer iterations, same plans)
+    return {"fatrop": {"mu_init": 1e-3}}
+
+
+class RHUpdate:
+    """One receding-horizon update as one CasADi Function, ``self.function``:
+
+    ``(x, w, lam_w, lam_g, warm, t) -> (u, dt, w_opt, lam_w_opt, lam_g_opt, ok, primal_violation, dual_residual)``
+
+    x the measured state at time t [s] (the plan sees the fields at the future
+    times of its horizon, t + k h/N); w, lam_w, lam_g the previous plan and its multipliers
+    (shifted inside when ``warm`` = 1; when 0 the update starts from its own
+    first guess, the APF's rollout, and ignores them); u (nu x applied)
+    the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
+    passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
+    |grad L|_inf <= KKT_DUAL_TOL).  No NumPy runs inside it, so it can be
+    code-generated with solvers that support it.
+    """
+
+    def parameters(self, x, t=0.0):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def first_guess(self, x, t=0.0) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def solver_stats(self, warm: int) -> dict:
+        """The NLP solver's stats from the last call of ``function`` with that ``warm``."""
+        try:
+            return self.branches[int(warm)].stats()
+        except RuntimeError:  # not evaluated yet
+            return {}
+
+    def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm_solve, cold_solve):
+        """Wrap cold and warm solves (each (x, w, lam_w, lam_g, t) -> outputs) in one switch Function."""
+        kkt = self.nlp.kkt_function()
+        branches = []
+        for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
+            sol = solve()
+            w, lw, lg = sol["x"], sol["lam_x"], sol["lam_g"]
+            viol, dual = kkt(w, p, lw, lg)
+            finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
+            ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
+            u, dt = applied_u(w), applied_dt(w)
+            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t],
+                                        [u, dt, w, lw, lg, ok, viol, dual]))
+        self.branches = branches  # their stats() hold the last solve's (iterations, status)
+        switch = ca.Function.conditional("rh_switch", [branches[0]], branches[1])
+        xs, ws = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.nlp.nw)
+        lws, lgs, warm = ca.MX.sym("lam_w", self.nlp.nw), ca.MX.sym("lam_g", self.nlp.ng), ca.MX.sym("warm")
+        ts = ca.MX.sym("t")
+        outs = switch(warm, xs, ws, lws, lgs, ts)
+        names = ["u", "dt", "w_opt", "lam_w_opt", "lam_g_opt", "ok", "primal_violation", "dual_residual"]
+        return ca.Function("rh_update", [xs, ws, lws, lgs, warm, ts], outs,
+                           ["x", "w", "lam_w", "lam_g", "warm", "t"], names)
