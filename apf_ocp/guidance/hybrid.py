@@ -52,6 +52,7 @@ from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Sailboat
 from .apf import APFGuidance
+from .capture import CAPTURE_WITHIN, Capture
 from .rh_update import RHUpdate, solver_options
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 from .thesis_rh import ThesisRH
@@ -100,15 +101,20 @@ class SoundRH(RHUpdate):
         lbx, ubx = grid_bounds(planner.planner_grids, nx)  # nodes on the planner's data and between the banks:
         if scenario.width is not None:  # the plant ends a run at a bank, so a measured state is never beyond one
             lbx[1], ubx[1] = max(lbx[1], 0.0), min(ubx[1], scenario.width)
-        opts = solver_options(hyb)
+        opts, islands = solver_options(hyb), path_constraints(scenario.islands, step)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
-                                    state_path=path_constraints(scenario.islands, step),
+                                    state_path=islands,
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     terminal_path=terminal_constraints(scenario, planner, self.relaxation, terms),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
+        self.capture, self.time_left = None, None
         if hyb.terminal == "time_to_go":  # its plans ride a braking constraint: an adaptive barrier takes a
             self.nlp.warm_ipopt = {"mu_strategy": "adaptive"}  # fifth fewer warm iterations (docs/time_to_go.md)
+            xN, pN = ca.SX.sym("xN", nx), ca.SX.sym("p", self.nlp.np)
+            self.time_left = ca.Function("time_left", [xN, pN], [cost_to_go(xN, pN)])
+            self.capture = Capture(scenario, step, nx, nu, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
+                                   state_path=islands, relaxation=self.relaxation)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
                                     self.relaxation)
         self.function = self._build_function()
@@ -177,7 +183,8 @@ class HybridGuidance(Law):
             self.rh.function = functions["rh_update"]
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
-                         "cold_retries": 0}
+                         "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
+        self._left = None  # (time left after the last plan's horizon [s], its last state)
         self.compute_times = []
         self.iterations = 0
         self.hold = scenario.hybrid.dt
@@ -191,6 +198,10 @@ class HybridGuidance(Law):
         steps lasting one hybrid step when the update failed."""
         rh, hyb = self.rh, self.scenario.hybrid
         tic = time.perf_counter()  # the whole update: guess and solve
+        captured = self._capture(t, x)
+        if captured is not None:
+            self.compute_times.append(time.perf_counter() - tic)
+            return captured
         if self._previous is None:
             args, warm = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
         else:
@@ -215,8 +226,27 @@ class HybridGuidance(Law):
         self.iterations += int(rh.solver_stats(warm).get("iter_count", 0))
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         states = rh.nlp.unpack(self._previous[0])[0]
+        if rh.time_left is not None:
+            self._left = (float(rh.time_left(states[-1], rh.parameters(x, t))), states[-1])
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+
+    def _capture(self, t, x):
+        """The capture OCP's controls (apf_ocp/guidance/capture.py) once the last plan left at
+        most CAPTURE_WITHIN horizons after its end, else None (the fixed-horizon NLP steers)."""
+        capture, hyb = self.rh.capture, self.scenario.hybrid
+        if capture is None or (capture.last is None and (self._left is None or self._previous is None
+                                                         or self._left[0] > CAPTURE_WITHIN * hyb.horizon)):
+            return None
+        w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left[0])
+        out = capture.solve(capture.aim(self.scenario, self.rh.parameters(x, t)), w0)
+        self.counters["updates"] += 1
+        if out is None:
+            self.counters["capture_failures"] += 1
+            return None
+        self.counters["capture_updates"] += 1
+        self.iterations += out[1]
+        return out[0]
 
     def _solve(self, x, args, warm, t):
         """One call of the RH update: (u, dt, w, lam_w, lam_g, ok)."""

@@ -1,0 +1,103 @@
+"""The hybrid's end game with the time-to-go terminal: a short minimum-time OCP to the
+goal at rest (dual-mode receding horizon, after Michalska and Mayne 1993).
+
+Far from the goal the fixed-horizon NLP minimises the time still needed after its
+horizon.  Near the goal that cost is flat (a plan that reaches the goal early has nothing
+left to minimise) and its estimate is coarsest, and plans dither about the goal.  So once
+the time left after the horizon is at most ``CAPTURE_WITHIN`` horizons, the law solves
+this OCP instead: the same discrete model, bounds and islands, N intervals of a free
+length T <= ``CAPTURE_T_MAX`` horizons, and the state at T pinned to the goal at rest (on the
+finish line, under ``finish = "line"``).
+Each update re-solves it from the measured state, seeded with the last capture plan (or,
+the first time, the fixed-horizon plan); when it fails, the law goes back to the
+fixed-horizon NLP.  The controls of its first ``hybrid.step`` seconds are applied, each
+for T/N; within the last step the whole plan is.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..transcription import MultipleShooting
+from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
+
+#: switch to the capture OCP when the plan's time left after its horizon is at most this many horizons
+CAPTURE_WITHIN = 1.0
+#: the capture OCP's final time is at most this many horizons
+CAPTURE_T_MAX = 3.0
+
+
+def finish_line(scenario) -> float | None:
+    """The y [m] at which the plant ends a run under ``finish = "line"`` (``finish_tol``
+    short of the goal's y, on the start's side), else None."""
+    mission = scenario.mission
+    if mission.finish != "line":
+        return None
+    sign = 1.0 if scenario.goal[1] >= scenario.start[1] else -1.0
+    return scenario.goal[1] - sign * mission.finish_tol
+
+
+class Capture:
+    """The capture OCP (module docstring) over the fixed-horizon NLP's model ``step``."""
+
+    def __init__(self, scenario, step, nx, nu, *, lbu, ubu, path, lbx, ubx, state_path, relaxation=None):
+        tic = time.perf_counter()
+        hyb = scenario.hybrid
+        self.hyb, self.relaxation = hyb, relaxation
+        lbx, ubx = list(lbx), list(ubx)
+        line = finish_line(scenario)
+        if line is not None:  # the plant ends the run there: no plan may pass the line and come back
+            if scenario.goal[1] >= scenario.start[1]:
+                ubx[1] = min(ubx[1], line)
+            else:
+                lbx[1] = max(lbx[1], line)
+        self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
+                                    state_path=state_path, terminal="fixed", t_min=hyb.dt,
+                                    t_max=CAPTURE_T_MAX * hyb.horizon, solver="ipopt",
+                                    solver_options={"ipopt": {"max_wall_time": hyb.time_budget_s}},
+                                    max_iter=hyb.max_iter, tol=1e-6)
+        self.kkt = self.nlp.kkt_function()
+        self.nlp.solver_for("seeded")  # built now, so that no update pays for it
+        self.last = None  # the last capture plan's w, or None when the law is not capturing
+        self.build_s = time.perf_counter() - tic
+
+    def guess(self, x, plan_w, plan_nlp, time_left: float) -> np.ndarray:
+        """w0: the last capture plan from the measured state ``x``, its final time less the
+        step just applied; else the fixed-horizon plan ``plan_w`` of ``plan_nlp`` stretched
+        to its horizon plus ``time_left`` [s]."""
+        if self.last is not None:
+            states, controls, T = self.nlp.unpack(self.last)
+            states = states.copy()
+            states[0] = x
+            return self.nlp.pack(states, controls, max(T - self.hyb.step, self.hyb.dt))
+        states, controls, _ = plan_nlp.unpack(plan_w)
+        states = states.copy()
+        states[0] = x
+        T = min(self.hyb.horizon + max(time_left, 0.0), CAPTURE_T_MAX * self.hyb.horizon)
+        return self.nlp.pack(states, controls, T)
+
+    @staticmethod
+    def aim(scenario, p) -> np.ndarray:
+        """p with the goal moved to where the plant ends the run: under ``finish = "line"``
+        the goal's point on the finish line, so that the run ends at rest there rather than
+        crossing the line while still braking."""
+        p, line = np.array(p, float), finish_line(scenario)
+        if line is not None:
+            p[(len(p) - 1) // 2 + 1] = line
+        return p
+
+    def solve(self, p, w0):
+        """(controls [(u, dt), ...] to apply, iterations) of one capture solve, or None when
+        it fails the same KKT check as the RH update."""
+        sol = self.nlp.solve(p, w0, seeded=True)
+        viol, dual = (float(v) for v in self.kkt(sol.w, p, sol.lam_w, sol.lam_g))
+        if not (np.all(np.isfinite(sol.w)) and viol <= KKT_PRIMAL_TOL and dual <= KKT_DUAL_TOL):
+            self.last = None
+            return None
+        self.last = sol.w
+        controls = sol.controls if self.relaxation is None else self.relaxation.to_controls(sol.controls)
+        dt = sol.t_f / self.nlp.N
+        n = self.nlp.N if sol.t_f <= self.hyb.step + 1e-9 else max(1, math.ceil(self.hyb.step / dt - 1e-9))
+        return [(np.asarray(controls[k], float), dt) for k in range(min(n, self.nlp.N))], sol.iterations
