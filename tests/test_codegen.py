@@ -172,6 +172,16 @@ def test_backend_c_needs_a_generated_solver():
         apf_ocp.solve(sc, "hybrid", backend="fortran")
 
 
+def test_export_refuses_the_time_to_go_terminal(tmp_path):
+    """Its end game is a second NLP (the capture OCP) that the C runtime does not run:
+    exporting it would give C that steers differently from Python."""
+    sc = apf_ocp.load_scenario(MOTORBOAT, ["hybrid.terminal='time_to_go'", "hybrid.solver='fatrop'"])
+    with pytest.raises(apf_ocp.ScenarioError) as err:
+        codegen.generate(sc, "hybrid", tmp_path / "ttg")
+    assert err.value.key == "hybrid.terminal"
+    assert not (tmp_path / "ttg").exists() or not any((tmp_path / "ttg").iterdir())
+
+
 # ------------------------------------------------------------------ manifest and reuse
 
 

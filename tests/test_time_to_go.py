@@ -218,13 +218,92 @@ def test_the_terminal_time_is_the_bang_bang_time_of_the_double_integrator():
     assert float(double_integrator_time(100.0, 0.0, 1.0)) == pytest.approx(20.0, rel=1e-9)  # 2 sqrt(d/a)
 
 
-def test_the_time_to_go_terminal_refuses_the_sailboat_and_unknown_terminals():
-    with pytest.raises(ScenarioError) as err:
-        apf_ocp.solve(apf_ocp.load_scenario(SAILBOAT, ["hybrid.terminal='time_to_go'"]), "hybrid")
-    assert err.value.key == "hybrid.terminal"
+def test_the_asymmetric_terminal_time_covers_the_distance_and_is_the_fastest_bang_bang():
+    """Accelerating at a+ to v_peak, then braking at a- to rest, covers exactly d (the two
+    arcs integrated), and no other switching speed of the same bang-bang does it faster."""
+    from apf_ocp.guidance.terminal import double_integrator_time
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        up, down, d = rng.uniform(0.2, 9.0), rng.uniform(0.2, 9.0), rng.uniform(0.5, 300.0)
+        s = rng.uniform(-1.0, 1.0) * math.sqrt(2 * down * d)
+        t = float(double_integrator_time(d, s, up, down))
+        peak = math.sqrt((2 * d * up * down + s * s * down) / (up + down))
+        t_up, t_down = (peak - s) / up, peak / down
+        assert t == pytest.approx(t_up + t_down, rel=1e-6)
+        covered = s * t_up + up * t_up ** 2 / 2 + peak * t_down - down * t_down ** 2 / 2
+        assert covered == pytest.approx(d, rel=1e-6)
+        assert float(double_integrator_time(d, s, up, up)) == pytest.approx(float(double_integrator_time(d, s, up)),
+                                                                            rel=1e-6)
+
+
+def test_the_sailboats_straight_line_accelerations_are_the_exits_of_its_push_capsule():
+    """a+ and a- along a direction: the farthest t with t e among the pushes w (the disk of
+    radius W/2 about W/2 (cos beta, sin beta)) less a drag 0..D along y, found by brute force."""
+    import casadi as ca
+    from apf_ocp.fields import Wind
+    from apf_ocp.vehicles import Sailboat
+    boat = Sailboat(drag_max=2.0)
+    relaxation = boat.relaxation(Wind(10.0, 130.0))
+    c, R = np.array(relaxation.center), relaxation.radius
+    for angle in np.radians([0.0, 45.0, 78.7, 90.0, 200.0, 300.0]):
+        e = np.array([math.cos(angle), math.sin(angle)])
+        up, down = (float(a) for a in boat.line_accel(ca.DM(e), relaxation))
+        for sign, exit_ in ((1.0, up), (-1.0, down)):
+            ts = np.linspace(0.0, 12.0, 24001)
+            points = sign * ts[:, None] * e[None, :]
+            # inside the capsule: some drag delta in [0, D] puts point + (0, delta) in the disk
+            deltas = np.linspace(0.0, 2.0, 401)
+            inside = (np.hypot(points[:, None, 0] - c[0], points[:, None, 1] + deltas[None, :] - c[1]) <= R).any(1)
+            best = ts[inside].max()
+            assert best - 0.02 <= exit_ <= best + 1e-3, (math.degrees(angle), sign, exit_, best)
+
+
+def test_the_time_to_go_terminal_refuses_what_it_does_not_cover():
     with pytest.raises(ScenarioError) as err:
         apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='value'"])
     assert err.value.key == "hybrid.terminal"
+    from apf_ocp.guidance.terminal import terminal_speed
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='time_to_go'"])
+    with pytest.raises(ScenarioError) as err:
+        terminal_speed(sc.replace(vehicle=dataclasses.replace(sc.vehicle, accel_max=math.inf)))
+    assert err.value.key == "hybrid.terminal"
+
+
+@pytest.mark.parametrize("u_max", [0, 10])
+def test_the_sailboat_hybrid_on_time_to_go_captures_the_goal_at_the_first_touch_of_the_bank(u_max):
+    """Table 3.1 geometry, the run ending at the first touch of the far bank: x within 1 m of
+    B at no more than 0.5 m/s, within 1.10 x the OCP's t_f, its end game on the capture OCP."""
+    sc = apf_ocp.load_scenario(SAILBOAT, [f"stream.u_max={u_max}", "hybrid.terminal='time_to_go'"])
+    assert sc.mission.finish == "line"
+    ocp = apf_ocp.solve(sc, "ocp")
+    r = apf_ocp.solve(sc, "hybrid")
+    assert r.status == "converged", (r.status, r.message)
+    assert r.x_distance_from_goal <= 1.0 and r.final_speed <= 0.5
+    assert r.t_f <= 1.10 * ocp.t_f, (r.t_f, ocp.t_f)
+    assert r.counters["capture_updates"] > 0
+    line = sc.goal[1] - sc.mission.finish_tol
+    assert max(r.trajectory["y"]) <= sc.goal[1] + 1e-9 and r.trajectory["y"][-1] >= line - 1e-6
+    apf = apf_ocp.solve(sc.replace(hybrid=dataclasses.replace(sc.hybrid, terminal="apf")), "hybrid")
+    assert r.t_f < apf.t_f or apf.status != "converged"
+
+
+def test_the_capture_ocp_ends_at_rest_on_the_finish_line_and_never_passes_it():
+    """Its plan: the state at T is the goal's point on the finish line at rest, every node
+    is on the start's side of that line, and T is what the plan's intervals add up to."""
+    from apf_ocp.guidance.capture import finish_line
+    from apf_ocp.guidance.hybrid import SoundRH
+    sc = apf_ocp.load_scenario(SAILBOAT, ["stream.u_max=5", "hybrid.terminal='time_to_go'"])
+    rh = SoundRH(sc)
+    x, t = np.array([117.0, 192.0, 1.0, 4.0]), 14.0
+    plan = rh.nlp.unpack(rh.function(x, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, t)[2])
+    left = float(rh.time_left(plan[0][-1], rh.parameters(x, t)))
+    capture = rh.capture
+    controls, _ = capture.solve(capture.aim(sc, rh.parameters(x, t)), capture.guess(x, rh.nlp.pack(*plan), rh.nlp, left))
+    states, _, T = capture.nlp.unpack(capture.last)
+    line = finish_line(sc)
+    np.testing.assert_allclose(states[-1], [sc.goal[0], line, 0.0, 0.0], atol=1e-6)
+    assert states[:, 1].max() <= line + 1e-9
+    assert sum(dt for _, dt in controls) <= T + 1e-12 and len(controls) >= 1
 
 
 @pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="no C compiler")
@@ -262,7 +341,8 @@ def test_the_field_goes_on_rising_outside_its_box():
     sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "local_minimum.toml")
     ttg = time_to_go(sc)
     edge, beyond = ttg(0.0, ttg.y[0]), ttg(0.0, ttg.y[0] - 10.0)
-    assert beyond == pytest.approx(edge + 10.0 / ttg.speed, rel=1e-6)
+    eps = 0.1 * ttg.resolution  # the border is smoothed over a tenth of a cell
+    assert beyond == pytest.approx(edge + (math.hypot(10.0, eps) - eps) / ttg.speed, rel=1e-9)
     assert ttg(ttg.x[-1] + 10.0, 50.0) > ttg(ttg.x[-1], 50.0)
 
 

@@ -134,6 +134,10 @@ def _hybrid(scenario, plant, out, solver, qpsol):
     if hyb.formulation != "sound":
         raise ScenarioError('code generation exports the "sound" formulation (the thesis one cold-starts IPOPT '
                             "every step, which is what it studies)", "hybrid.formulation", scenario.source)
+    if hyb.terminal != "apf":
+        raise ScenarioError('code generation exports the "apf" terminal: the "time_to_go" one ends with a second '
+                            "NLP, the capture OCP (apf_ocp/guidance/capture.py), that the C runtime does not run",
+                            "hybrid.terminal", scenario.source)
     sc = scenario.replace(hybrid=replace(hyb, solver=solver, qpsol=qpsol, backend="casadi"))
     law = HybridGuidance(sc)
     rh = law.rh

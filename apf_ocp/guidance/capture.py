@@ -91,7 +91,7 @@ class Capture:
     def solve(self, p, w0):
         """(controls [(u, dt), ...] to apply, iterations) of one capture solve, or None when
         it fails the same KKT check as the RH update."""
-        sol = self.nlp.solve(p, w0, seeded=True)
+        sol = self.nlp.solve(p, w0, seeded=True)  # measured: warm multipliers made the end game worse
         viol, dual = (float(v) for v in self.kkt(sol.w, p, sol.lam_w, sol.lam_g))
         if not (np.all(np.isfinite(sol.w)) and viol <= KKT_PRIMAL_TOL and dual <= KKT_DUAL_TOL):
             self.last = None

@@ -39,6 +39,11 @@ class RHUpdate:
     code-generated with solvers that support it.
     """
 
+    #: the end game's capture OCP (apf_ocp/guidance/capture.py) and the Function (x_N, p) -> time
+    #: left after the horizon [s], for the time-to-go terminal; None otherwise
+    capture = None
+    time_left = None
+
     def parameters(self, x, t=0.0):  # pragma: no cover - interface
         raise NotImplementedError
 

@@ -41,6 +41,7 @@ typedef struct {
     long fallbacks;         /* updates that failed: each gives FALLBACK_STEPS APF steps */
     long fallback_steps;    /* APF steps taken in fallback */
     long nlp_failures;      /* updates whose result failed the KKT check */
+    long cold_retries;      /* warm updates that failed and were solved again from the APF's rollout */
     long over_budget;       /* updates that passed it but took longer than TIME_BUDGET_S */
     long saturated;         /* APF / continuous steps whose command was clipped */
     long threshold_holds;   /* APF steps inside the control threshold */

@@ -320,11 +320,11 @@ int main(int argc, char** argv) {
         printf("  \"step_median_us\": %.6g,\n  \"step_max_us\": %.6g,\n", 1e6 * median(step_s, n_steps), 1e6 * maximum(step_s, n_steps));
         printf("  \"workspace_bytes\": %lu,\n", (unsigned long) @NAME@_workspace_bytes(ws));
         printf("  \"counters\": {\"steps\": %ld, \"updates\": %ld, \"fallbacks\": %ld, \"fallback_steps\": %ld, "
-               "\"nlp_failures\": %ld, \"over_budget\": %ld, \"saturated\": %ld, \"threshold_holds\": %ld, "
+               "\"nlp_failures\": %ld, \"cold_retries\": %ld, \"over_budget\": %ld, \"saturated\": %ld, \"threshold_holds\": %ld, "
                "\"stalls\": %ld, \"oscillations\": %ld, \"escape_steps\": %ld, \"sail_solved\": %ld, "
                "\"sail_fallback\": %ld, \"limited_steps\": %ld, \"max_command_ratio\": %.17g},\n",
                info->steps, info->updates, info->fallbacks, info->fallback_steps, info->nlp_failures,
-               info->over_budget, info->saturated, info->threshold_holds, info->stalls, info->oscillations,
+               info->cold_retries, info->over_budget, info->saturated, info->threshold_holds, info->stalls, info->oscillations,
                info->escape_steps, info->sail_solved, info->sail_fallback, limited, max_ratio);
         printf("  \"kkt\": {\"primal_violation\": %.6g, \"dual_residual\": %.6g}", info->primal_violation,
                info->dual_residual);

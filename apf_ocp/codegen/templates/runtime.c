@@ -141,7 +141,8 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 }
 
 #if @UNAME@_METHOD == METHOD_HYBRID
-/* One RH update (guidance/hybrid.py: HybridGuidance.update): warm from the previous plan when there is one. */
+/* One RH update (guidance/hybrid.py: HybridGuidance.update): warm from the previous plan when there is one,
+   and cold again when that fails. */
 static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     double warm = ws->has_previous ? 1.0 : 0.0, ok = 0, viol = 0, dual = 0, elapsed;
     const double* in[6];
@@ -152,6 +153,11 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     out[0] = ws->plan_u; out[1] = ws->plan_dt; out[2] = ws->w_next; out[3] = ws->lam_w_next;
     out[4] = ws->lam_g_next; out[5] = &ok; out[6] = &viol; out[7] = &dual;
     rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8);
+    if ((rc || ok == 0) && warm == 1.0) {  /* a warm start can lead the solver astray: once more, cold */
+        ws->info.cold_retries++;
+        warm = 0.0;
+        rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8);
+    }
     elapsed = @NAME@_now() - t0;
     ws->info.replanned = 1;
     ws->info.last_update_s = elapsed;
