@@ -291,10 +291,11 @@ class HybridSettings:
     current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
     sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
     (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.  ``terminal``
-    "time_to_go" (the sound formulation, motorboat) replaces that cost-to-go by the time
-    still needed after the horizon, from the time-to-go field and the state's velocity,
-    with terminal constraints that the vehicle can still stop before the goal and the
-    banks (apf_ocp/guidance/terminal.py, docs/time_to_go.md); ``brake_margin``,
+    "time_to_go" (the sound formulation) replaces that cost-to-go by the time still needed
+    after the horizon, from the time-to-go field and the state's velocity, with terminal
+    constraints that the vehicle can still stop before the goal and the banks, and ends
+    with a minimum-time capture OCP to the goal at rest (apf_ocp/guidance/terminal.py,
+    capture.py, docs/time_to_go.md); ``brake_margin``,
     ``gain`` and ``velocity_weight`` are the "apf" terminal's.
     """
     horizon: float = 2.0

@@ -7,12 +7,11 @@ and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
 position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
 optimal path from a start, following -grad T) and ``plot``.
 
-Status (issue 13, in progress): the heading boat, the motorboat (a sustained-speed
-reduction) and the sailboat (a heading-dependent one, 45% short of its OCP) in a steady
-current; a potential (``apf.attractive = "time_to_go"``), the OCP's guess, the motorboat
-hybrid's terminal cost (apf_ocp/guidance/terminal.py), and a cache on disk keyed by the
-scenario's hash (:func:`cached_time_to_go`).  A sailboat reduction that matches its OCP is
-not built yet.
+Status (issue 13): the heading boat, the motorboat (a sustained-speed reduction) and the
+sailboat (a heading-dependent one, 45% short of its OCP) in a steady current; a potential
+(``apf.attractive = "time_to_go"``), the OCP's guess, the hybrid's terminal cost for both
+dynamic boats (apf_ocp/guidance/terminal.py), and a cache on disk keyed by the scenario's
+hash (:func:`cached_time_to_go`).
 """
 from __future__ import annotations
 

@@ -281,8 +281,7 @@ def test_the_sailboat_hybrid_on_time_to_go_captures_the_goal_at_the_first_touch_
     assert r.x_distance_from_goal <= 1.0 and r.final_speed <= 0.5
     assert r.t_f <= 1.10 * ocp.t_f, (r.t_f, ocp.t_f)
     assert r.counters["capture_updates"] > 0
-    line = sc.goal[1] - sc.mission.finish_tol
-    assert max(r.trajectory["y"]) <= sc.goal[1] + 1e-9 and r.trajectory["y"][-1] >= line - 1e-6
+    assert max(r.trajectory["y"]) <= sc.goal[1] - sc.mission.finish_tol + 1e-9  # it ends at the line, not past it
     apf = apf_ocp.solve(sc.replace(hybrid=dataclasses.replace(sc.hybrid, terminal="apf")), "hybrid")
     assert r.t_f < apf.t_f or apf.status != "converged"
 

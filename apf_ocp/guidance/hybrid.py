@@ -9,8 +9,12 @@ Every ``hybrid.step`` (delta) seconds the law replans:
    rollout, formed inside too), solves the NLP (built once with :class:`~apf_ocp.transcription.MultipleShooting`),
    returns the first delta seconds of control and a success flag from its own KKT check;
 2. those controls are what the law returns while the plan lasts;
-3. if the update failed, ran out of iterations or of its time budget, the APF
-   law steers until the next replan (``counters['fallback_steps']``).
+3. if the update failed, a warm one is retried once from the APF's rollout
+   (``counters['cold_retries']``); if that fails too, ran out of iterations or of its time
+   budget, the APF law steers until the next replan (``counters['fallback_steps']``).
+
+With ``hybrid.terminal = "time_to_go"`` the end game is a minimum-time capture OCP to the
+goal at rest (:mod:`apf_ocp.guidance.capture`, ``counters['capture_updates']``).
 
 :func:`~apf_ocp.simulate.simulate` steps the plant; the law never does.
 

@@ -3,26 +3,28 @@ formulation's, and the constraints that come with it.
 
 - "apf": phi_a(r) + rho/2 |r' - v_des|^2, v_des along -grad phi at a speed the
   vehicle can still brake from, sqrt(2 eta a_brake d) (Eq. 4.1 + velocity).
-- "time_to_go" (motorboat): the time the vehicle still needs from the horizon's end,
-  from the time-to-go field T and the state's velocity, so that the NLP minimises the
+- "time_to_go" (motorboat, sailboat): the time the vehicle still needs from the horizon's
+  end, from the time-to-go field T and the state's velocity, so that the NLP minimises the
   whole time to the goal (a receding horizon with a value-function terminal cost):
 
   * d = V T(r), the distance T stands for [m] (exactly |r - g| in still water);
   * s = -V grad T . r', the speed at which that distance closes [m/s];
-  * t_line = (2 sqrt(a d + s^2/2) - s) / a, the bang-bang time to come to rest at
-    distance d closing at s (the double integrator's minimum time, exact while the
-    vehicle can still stop, s^2 <= 2 a d);
-  * t_side = (1 + sqrt 2) |v_perp| / a, the time to null and undo the water velocity
-    across the field's heading, and the cost sqrt(t_line^2 + t_side^2);
-  * near the goal (within GOAL_BLEND field cells) d, s and the heading blend into the
-    straight line to the goal, where the field's gradient is undefined;
-  * terminal constraints: the state at the horizon's end can still stop before the goal
-    (s |s| <= 2 a d, and |r'|^2 <= 2 a d near it) and before either bank, at
-    TIME_TO_GO_BRAKE of the braking acceleration a.
+  * a+, a-: the best acceleration and deceleration along the field's heading n on a straight
+    line (``Vehicle.line_accel``: the thrust for the motorboat, the exits of the push
+    capsule for the sailboat);
+  * t_line: the bang-bang time to come to rest at distance d closing at s, accelerating
+    at a+ and braking at a- (:func:`double_integrator_time`; exact while s^2 <= 2 a- d);
+  * t_side = (1 + sqrt 2) |v_perp| / min(a+, a-), the time to null and undo the water
+    velocity across n, and the cost sqrt(t_line^2 + t_side^2);
+  * near the goal (within GOAL_BLEND field cells) d, s and n blend into the straight line
+    to the goal, where the field's gradient is undefined, smoothed at the goal itself;
+  * terminal constraints, at TIME_TO_GO_BRAKE of each deceleration: the state at the
+    horizon's end can still stop before the goal on the line (s |s| <= 2 a- d), against its
+    velocity near it, and before either bank.
 
-  V is the field's speed, the motorboat's TERMINAL_SPEED_FACTOR sqrt(a D) for D the
-  start-goal distance (the bang-bang crossing peaks at sqrt(a D); its mean over time is
-  half that).  docs/time_to_go.md has the measurements behind the constants.
+  V is the field's speed, TERMINAL_SPEED_FACTOR of a rest-to-rest crossing's peak speed
+  (:func:`terminal_speed`).  The end game is the capture OCP (capture.py).
+  docs/time_to_go.md has the measurements behind the constants.
 """
 from __future__ import annotations
 
