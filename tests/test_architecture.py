@@ -138,7 +138,8 @@ def test_no_module_is_over_400_lines(name):
     assert lines <= MAX_LINES, f"{name}: {lines} lines"
 
 
-@pytest.mark.parametrize("name", ["apf_ocp.ocp", "apf_ocp.transcription"])
+@pytest.mark.parametrize("name", ["apf_ocp.ocp", "apf_ocp.ocp_problem", "apf_ocp.ocp_search", "apf_ocp.ocp_run",
+                                  "apf_ocp.transcription"])
 def test_ocp_and_transcription_import_nothing_from_guidance(name):
     known = modules()
     targets = [t for t, _, _ in imports(name, known[name], known)]
