@@ -2,7 +2,6 @@
 order, and which optimum is kept (:func:`solve_problem`)."""
 from __future__ import annotations
 
-from .errors import ScenarioError
 from .initial_guess import apf_guess, guesses, interpolate_solution, time_to_go_guess
 from .ocp_problem import REFINE, OCPProblem, coarse_problem, relaxed_problem
 
@@ -35,9 +34,8 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
       grid, seeds one solve (the heading boat, the motorboat); a sailboat's path seeds one
       relaxed solve, whose optimum seeds the original, as "relaxed" does.
 
-    With ``ocp.initial_guess = "auto"``, when the default starts find no optimum, the
-    time-to-go start is tried last (its field costs seconds to build, 10-70 times the
-    default search, so only then; a scenario it does not cover keeps the failed result).
+    The time-to-go start is not part of the default ("auto"): its field costs seconds to
+    build, 10-70 times the default search (docs/time_to_go.md).
     """
     p = problem.parameters()
     if w0 is not None:
@@ -46,16 +44,7 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         sol.extra["guess"] = "given"
         return sol, [sol]
     n = problem.settings.starts if starts is None else starts
-    best, sols = _search(problem, p, n, strategy(problem))
-    if not best.success and problem.settings.initial_guess == "auto" and problem.relaxation is None:
-        try:  # the default search found nothing: the time-to-go field's path, last (its field costs seconds)
-            sol, more = _time_to_go_start(problem, p)
-        except ScenarioError:  # no field for this scenario (a current that changes in time, ...)
-            return best, sols
-        sol.extra["guess"] = "after the default starts failed: " + sol.extra["guess"]
-        sols = sols + more
-        best = sol if sol.success else best
-    return best, sols
+    return _search(problem, p, n, strategy(problem))
 
 
 def _search(problem: OCPProblem, p, n: int, how: str):

@@ -112,7 +112,8 @@ def test_relative_imports_resolve_like_python():
 
 def test_the_import_graph_sees_function_level_imports():
     edges = graph()
-    assert "apf_ocp.model" in edges["apf_ocp.ocp"]
+    assert "apf_ocp.model" in edges["apf_ocp.ocp_problem"]
+    assert "apf_ocp.report" in edges["apf_ocp.cli"]  # imported inside a function
     assert len(edges) >= 20
 
 

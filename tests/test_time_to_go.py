@@ -365,19 +365,3 @@ def test_the_field_is_cached_on_disk_by_the_scenarios_hash(tmp_path, monkeypatch
     assert "loaded_from" not in redone.info
     np.testing.assert_array_equal(redone.values, first.values)
 
-
-def test_the_default_search_tries_the_characteristic_path_last_when_its_starts_fail():
-    """A final-time guess 14 times too long and 20 iterations: the straight-line start fails
-    (t_f 181 s when stopped); the default search ("auto") then tries the time-to-go start, in
-    the path's own time, which reaches the optimum.  ocp.initial_guess = "line" keeps the failure."""
-    sc = table_3_1_boat()
-    capped = apf_ocp.OCPSettings(nodes=30, starts=1, max_iter=20, t_f_guess=200.0)
-    line = apf_ocp.solve(sc.replace(ocp=dataclasses.replace(capped, initial_guess="line")), "ocp")
-    assert line.status != "converged" and len(line.extra["starts"]) == 1
-    auto = apf_ocp.solve(sc.replace(ocp=capped), "ocp")
-    assert auto.status == "converged"
-    starts = auto.extra["starts"]
-    assert len(starts) >= 2 and not any(st["success"] for st in starts[:-1])  # the relaxed start and its seed
-    assert starts[-1]["guess"].startswith("after the default starts failed") and "characteristic" in starts[-1]["guess"]
-    default = apf_ocp.solve(sc.replace(ocp=apf_ocp.OCPSettings(nodes=30)), "ocp")
-    assert auto.t_f == pytest.approx(default.t_f, rel=1e-7)
