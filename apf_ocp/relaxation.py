@@ -81,12 +81,13 @@ def push_circle(wind):
     return center, 0.5 * wind.speed, sail_angle
 
 
-def line_exits(center, radius: float, drag: float, direction, samples: int = 5):
+def line_exits(center, radius: float, drag: float, direction, samples: int = 5, floor: float = 0.02):
     """(a+, a-) [m/s^2]: where the line through the origin along the unit vector
     ``direction`` (CasADi) leaves the sailboat's effect set, forwards and backwards:
     the capsule of the push disk (``radius`` about ``center``) swept down by the drag
     0..``drag`` along -y.  Its exit is the farthest of the disks about center - delta (0, 1),
-    delta sampled over [0, drag] (a slight under-estimate between the samples)."""
+    delta sampled over [0, drag] (a slight under-estimate between the samples).  Each is at
+    least ``floor`` times the radius, so that a cost dividing by it stays finite."""
     ends = []
     for sign in (1.0, -1.0):
         e, exits = sign * direction, []
@@ -95,5 +96,5 @@ def line_exits(center, radius: float, drag: float, direction, samples: int = 5):
             b = ca.dot(e, c)
             disc = b ** 2 - float(ca.sumsqr(c)) + radius ** 2
             exits.append(ca.if_else(disc > 0, b + ca.sqrt(ca.fmax(disc, 1e-12)), 0))
-        ends.append(ca.fmax(ca.mmax(ca.vertcat(*exits)), 0.02 * radius))
+        ends.append(ca.fmax(ca.mmax(ca.vertcat(*exits)), floor * radius))
     return ends[0], ends[1]

@@ -125,9 +125,10 @@ class Vehicle:
         """The best deceleration [m/s^2] along the unit vector ``direction`` (CasADi)."""
         raise NotImplementedError(f"{self.kind} has no braking bound")
 
-    def line_accel(self, direction, relaxation=None):
+    def line_accel(self, direction, relaxation=None, floor: float = 0.02):
         """(a+, a-) [m/s^2]: the largest acceleration and deceleration along the unit
-        vector ``direction`` with none across it, i.e. on a straight line (CasADi)."""
+        vector ``direction`` with none across it, i.e. on a straight line (CasADi); where
+        the set allows less, ``floor`` of its size."""
         raise NotImplementedError(f"{self.kind} has no straight-line bound")
 
 
@@ -203,7 +204,7 @@ class Motorboat(Vehicle):
     def braking_accel(self, direction, relaxation=None):
         return self.accel_max if math.isfinite(self.accel_max) else 1e6
 
-    def line_accel(self, direction, relaxation=None):
+    def line_accel(self, direction, relaxation=None, floor: float = 0.02):
         a = self.braking_accel(direction)
         return a, a
 
@@ -274,8 +275,8 @@ class Sailboat(Vehicle):
         c = ca.DM(relaxation.center)
         return relaxation.radius - ca.dot(c, direction) + self.drag_max * ca.fmax(0, direction[1])
 
-    def line_accel(self, direction, relaxation=None):
-        return line_exits(relaxation.center, relaxation.radius, self.drag_max, direction)
+    def line_accel(self, direction, relaxation=None, floor: float = 0.02):
+        return line_exits(relaxation.center, relaxation.radius, self.drag_max, direction, floor=floor)
 
     def relaxation(self, wind):
         if wind is None or wind.speed <= 0 or self.sail_half_range_deg != 90.0 or wind.varies:

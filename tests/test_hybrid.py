@@ -313,3 +313,22 @@ def test_cli_bad_horizon_exits_2_without_traceback():
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "error:" in proc.stderr and "hybrid.horizon" in proc.stderr
+
+
+def test_a_failed_warm_update_is_solved_again_cold():
+    """Every warm RH solve is made to fail: each is retried cold (cold_retries), so no update
+    falls back to the APF and the run is the cold-started one's."""
+    from apf_ocp.guidance.hybrid import run_hybrid
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml")
+    inner = SoundRH(sc).function
+
+    def warm_fails(x, w, lam_w, lam_g, warm, t):
+        out = list(inner(x, w, lam_w, lam_g, warm, t))
+        if int(warm):
+            out[5] = 0
+        return out
+    r = run_hybrid(sc, functions={"rh_update": warm_fails})
+    c = r.counters
+    assert c["cold_retries"] == c["updates"] - 1  # every update but the first starts warm
+    assert c["nlp_failures"] == 0 and c["fallback_steps"] == 0
+    assert r.status == "converged"

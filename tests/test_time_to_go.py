@@ -286,10 +286,11 @@ def test_the_sailboat_hybrid_on_time_to_go_captures_the_goal_at_the_first_touch_
     assert r.t_f < apf.t_f or apf.status != "converged"
 
 
-def test_the_capture_ocp_ends_at_rest_on_the_finish_line_and_never_passes_it():
-    """Its plan: the state at T is the goal's point on the finish line at rest, every node
-    is on the start's side of that line, and T is what the plan's intervals add up to."""
-    from apf_ocp.guidance.capture import finish_line
+def test_the_capture_ocp_ends_on_the_finish_line_and_its_steps_fill_one_hybrid_step():
+    """Its plan's last state is the goal's point on the finish line, moving onto it at a quarter
+    of speed_tol; the controls it hands out cover at least one hybrid step (whole intervals of
+    T/N) and no more than the plan; its plan re-simulated with those intervals is its states."""
+    from apf_ocp.guidance.capture import CROSSING_SPEED, finish_line
     from apf_ocp.guidance.hybrid import SoundRH
     sc = apf_ocp.load_scenario(SAILBOAT, ["stream.u_max=5", "hybrid.terminal='time_to_go'"])
     rh = SoundRH(sc)
@@ -297,12 +298,42 @@ def test_the_capture_ocp_ends_at_rest_on_the_finish_line_and_never_passes_it():
     plan = rh.nlp.unpack(rh.function(x, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, t)[2])
     left = float(rh.time_left(plan[0][-1], rh.parameters(x, t)))
     capture = rh.capture
-    controls, _ = capture.solve(capture.aim(sc, rh.parameters(x, t)), capture.guess(x, rh.nlp.pack(*plan), rh.nlp, left))
-    states, _, T = capture.nlp.unpack(capture.last)
-    line = finish_line(sc)
-    np.testing.assert_allclose(states[-1], [sc.goal[0], line, 0.0, 0.0], atol=1e-6)
-    assert states[:, 1].max() <= line + 1e-9
-    assert sum(dt for _, dt in controls) <= T + 1e-12 and len(controls) >= 1
+    controls, iterations = capture.solve(capture.aim(sc, rh.parameters(x, t)),
+                                         capture.guess(x, rh.nlp.pack(*plan), rh.nlp, left))
+    assert controls is not None and iterations > 0
+    states, relaxed, T = capture.nlp.unpack(capture.last)
+    np.testing.assert_allclose(states[-1], [sc.goal[0], finish_line(sc), 0.0, CROSSING_SPEED * sc.mission.speed_tol],
+                               atol=1e-6)
+    dt = T / capture.nlp.N
+    assert all(h == pytest.approx(dt) for _, h in controls)
+    assert len(controls) * dt >= min(sc.hybrid.step, T) - 1e-9 and len(controls) <= capture.nlp.N
+    step = capture.nlp.stage_fn
+    z = np.r_[states[0], T]
+    for k in range(capture.nlp.N):
+        z = np.asarray(step(z, relaxed[k], t + k * dt)).ravel()
+        np.testing.assert_allclose(z[:4], states[k + 1], atol=1e-6)
+
+
+def test_a_sailboat_that_cannot_make_way_towards_the_goal_is_refused():
+    """Wind towards 270 deg: its push disk lies below the origin, so along the start-goal line
+    (north-north-east) it can brake but not speed up: no crossing speed for the field."""
+    with pytest.raises(ScenarioError) as err:
+        apf_ocp.solve(apf_ocp.load_scenario(SAILBOAT, ["wind.direction_deg=270", "hybrid.terminal='time_to_go'"]),
+                      "hybrid")
+    assert err.value.key == "hybrid.terminal" and "speed up" in str(err.value)
+
+
+def test_a_failed_capture_hands_back_to_the_fixed_horizon_nlp(monkeypatch):
+    """Every capture solve fails: the fixed-horizon NLP steers, cold after the failure, and
+    still captures the motorboat; each update is counted once (updates = compute.steps)."""
+    from apf_ocp.guidance import capture
+    monkeypatch.setattr(capture.Capture, "solve", lambda self, p, w0: (None, 3))
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='time_to_go'"])
+    r = apf_ocp.solve(sc, "hybrid")
+    c = r.counters
+    assert c["capture_failures"] > 0 and c["capture_updates"] == 0
+    assert r.status == "converged", r.message
+    assert c["updates"] == r.compute.steps
 
 
 @pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="no C compiler")

@@ -6,8 +6,9 @@ horizon.  Near the goal that cost is flat (a plan that reaches the goal early ha
 left to minimise) and its estimate is coarsest, and plans dither about the goal.  So once
 the time left after the horizon is at most ``CAPTURE_WITHIN`` horizons, the law solves
 this OCP instead: the same discrete model, bounds and islands, N intervals of a free
-length T <= ``CAPTURE_T_MAX`` horizons, and the state at T pinned to the goal at rest (on the
-finish line, under ``finish = "line"``).
+length T <= ``CAPTURE_T_MAX`` horizons, and the state at T pinned to the goal at rest (under
+``finish = "line"``: on the finish line, moving onto it at a quarter of ``speed_tol``, since the
+plant ends the run there).
 Each update re-solves it from the measured state, seeded with the last capture plan (or,
 the first time, the fixed-horizon plan); when it fails, the law goes back to the
 fixed-horizon NLP.  The controls of its first ``hybrid.step`` seconds are applied, each
@@ -27,11 +28,14 @@ from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 CAPTURE_WITHIN = 1.0
 #: the capture OCP's final time is at most this many horizons
 CAPTURE_T_MAX = 3.0
+#: under ``finish = "line"`` the capture plan ends on the line moving onto it at this fraction of speed_tol
+CROSSING_SPEED = 0.25
 
 
 def finish_line(scenario) -> float | None:
     """The y [m] at which the plant ends a run under ``finish = "line"`` (``finish_tol``
-    short of the goal's y, on the start's side), else None."""
+    short of the goal's y, on the start's side), else None.  A plan that ends at rest there
+    ends the run by the goal test (within ``goal_tol`` at most ``speed_tol``), or at the line."""
     mission = scenario.mission
     if mission.finish != "line":
         return None
@@ -81,21 +85,26 @@ class Capture:
     @staticmethod
     def aim(scenario, p) -> np.ndarray:
         """p with the goal moved to where the plant ends the run: under ``finish = "line"``
-        the goal's point on the finish line, so that the run ends at rest there rather than
-        crossing the line while still braking."""
+        the goal's point on the finish line, reached moving onto it at CROSSING_SPEED of
+        ``speed_tol`` (and no faster along it), so that the plan crosses the line at its end,
+        not while it still slides towards the goal along it."""
         p, line = np.array(p, float), finish_line(scenario)
         if line is not None:
-            p[(len(p) - 1) // 2 + 1] = line
+            nx = (len(p) - 1) // 2
+            sign = 1.0 if scenario.goal[1] >= scenario.start[1] else -1.0
+            p[nx + 1] = line
+            if nx == 4:
+                p[nx + 2], p[nx + 3] = 0.0, sign * CROSSING_SPEED * scenario.mission.speed_tol
         return p
 
     def solve(self, p, w0):
-        """(controls [(u, dt), ...] to apply, iterations) of one capture solve, or None when
-        it fails the same KKT check as the RH update."""
+        """(controls [(u, dt), ...] to apply, or None when the solve fails the same KKT check
+        as the RH update; its iterations)."""
         sol = self.nlp.solve(p, w0, seeded=True)  # measured: warm multipliers made the end game worse
         viol, dual = (float(v) for v in self.kkt(sol.w, p, sol.lam_w, sol.lam_g))
         if not (np.all(np.isfinite(sol.w)) and viol <= KKT_PRIMAL_TOL and dual <= KKT_DUAL_TOL):
             self.last = None
-            return None
+            return None, sol.iterations
         self.last = sol.w
         controls = sol.controls if self.relaxation is None else self.relaxation.to_controls(sol.controls)
         dt = sol.t_f / self.nlp.N

@@ -114,7 +114,7 @@ class SoundRH(RHUpdate):
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
         self.capture, self.time_left = None, None
         if hyb.terminal == "time_to_go":  # its plans ride a braking constraint: an adaptive barrier takes a
-            self.nlp.warm_ipopt = {"mu_strategy": "adaptive"}  # fifth fewer warm iterations (docs/time_to_go.md)
+            self.nlp.warm_ipopt = {"mu_strategy": "adaptive"}  # third fewer warm iterations (docs/time_to_go.md)
             xN, pN = ca.SX.sym("xN", nx), ca.SX.sym("p", self.nlp.np)
             self.time_left = ca.Function("time_left", [xN, pN], [cost_to_go(xN, pN)])
             self.capture = Capture(scenario, step, nx, nu, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
@@ -188,7 +188,7 @@ class HybridGuidance(Law):
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
                          "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
-        self._left = None  # (time left after the last plan's horizon [s], its last state)
+        self._left = None  # the time left after the last plan's horizon [s] (time-to-go terminal)
         self.compute_times = []
         self.iterations = 0
         self.hold = scenario.hybrid.dt
@@ -197,68 +197,81 @@ class HybridGuidance(Law):
         self.plans = []        # every successful plan's positions, for figures: {t, x, y}
 
     def update(self, t, x):
-        """Replan from state x: one call of the RH update Function (plus, when
-        there is no previous plan, the APF guess); the plan's controls, or APF
-        steps lasting one hybrid step when the update failed."""
+        """Replan from state x: the capture OCP in the end game (time-to-go terminal), else one
+        call of the RH update Function (and a cold retry of a failed warm one); the plan's
+        controls, or APF steps lasting one hybrid step when the update failed."""
+        tic = time.perf_counter()  # the whole update: guesses and solves
+        self.counters["updates"] += 1
+        plan = self._capture(t, x, tic)
+        if plan is None:
+            plan = self._replan(t, x, tic)
+        self.compute_times.append(time.perf_counter() - tic)
+        return plan
+
+    def _replan(self, t, x, tic):
         rh, hyb = self.rh, self.scenario.hybrid
-        tic = time.perf_counter()  # the whole update: guess and solve
-        captured = self._capture(t, x)
-        if captured is not None:
-            self.compute_times.append(time.perf_counter() - tic)
-            return captured
         if self._previous is None:
             args, warm = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
         else:
             args, warm = self._previous, 1
         u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
-        if not ok and warm:  # a warm start can lead the solver astray: start once more from the APF's rollout
+        if not ok and warm and rh.warm_starts:  # a warm start can lead the solver astray: once more, cold
             self.counters["cold_retries"] += 1
             warm = 0
             u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
-        elapsed = time.perf_counter() - tic
-        self.compute_times.append(elapsed)
-        self.counters["updates"] += 1
         if not ok:
             self.counters["nlp_failures"] += 1
-        elif elapsed > hyb.time_budget_s:
+            return self._fallback()
+        if time.perf_counter() - tic > hyb.time_budget_s:
             self.counters["over_budget"] += 1
-            ok = False
-        if not ok:
-            self._previous = None
-            self.counters["fallback_steps"] += 1
-            return [None] * max(1, int(round(hyb.step / self.scenario.apf.dt)))
-        self.iterations += int(rh.solver_stats(warm).get("iter_count", 0))
+            return self._fallback()
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         states = rh.nlp.unpack(self._previous[0])[0]
         if rh.time_left is not None:
-            self._left = (float(rh.time_left(states[-1], rh.parameters(x, t))), states[-1])
+            self._left = float(rh.time_left(states[-1], rh.parameters(x, t)))
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
 
-    def _capture(self, t, x):
+    def _fallback(self):
+        """One hybrid step of APF steps (None items), and no plan to warm-start from."""
+        self._previous = None
+        self.counters["fallback_steps"] += 1
+        return [None] * max(1, int(round(self.scenario.hybrid.step / self.scenario.apf.dt)))
+
+    def _capture(self, t, x, tic):
         """The capture OCP's controls (apf_ocp/guidance/capture.py) once the last plan left at
-        most CAPTURE_WITHIN horizons after its end, else None (the fixed-horizon NLP steers)."""
+        most CAPTURE_WITHIN horizons after its end, else None (the fixed-horizon NLP steers,
+        cold: the law has left its plan)."""
         capture, hyb = self.rh.capture, self.scenario.hybrid
         if capture is None or (capture.last is None and (self._left is None or self._previous is None
-                                                         or self._left[0] > CAPTURE_WITHIN * hyb.horizon)):
+                                                         or self._left > CAPTURE_WITHIN * hyb.horizon)):
             return None
-        w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left[0])
-        out = capture.solve(capture.aim(self.scenario, self.rh.parameters(x, t)), w0)
-        self.counters["updates"] += 1
-        if out is None:
+        w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0)
+        controls, iterations = capture.solve(capture.aim(self.scenario, self.rh.parameters(x, t)), w0)
+        self.iterations += iterations
+        self._previous, self._left = None, None
+        if controls is None:
             self.counters["capture_failures"] += 1
             return None
+        if time.perf_counter() - tic > hyb.time_budget_s:
+            self.counters["over_budget"] += 1
+            capture.last = None
+            return self._fallback()
         self.counters["capture_updates"] += 1
-        self.iterations += out[1]
-        return out[0]
+        states = capture.nlp.unpack(capture.last)[0]
+        self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
+        return controls
 
     def _solve(self, x, args, warm, t):
-        """One call of the RH update: (u, dt, w, lam_w, lam_g, ok)."""
+        """One call of the RH update: (u, dt, w, lam_w, lam_g, ok); its iterations are counted."""
         try:
             u, dt, w, lam_w, lam_g, ok, _, _ = self.rh.function(x, *args, warm, t)
-            return u, dt, w, lam_w, lam_g, bool(int(ok))
+            ok = bool(int(ok))
         except RuntimeError:
-            return None, None, None, None, None, False
+            u = dt = w = lam_w = lam_g = None
+            ok = False
+        self.iterations += int(self.rh.solver_stats(warm).get("iter_count", 0))
+        return u, dt, w, lam_w, lam_g, ok
 
     def warnings(self):
         c = self.counters

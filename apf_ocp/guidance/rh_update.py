@@ -43,6 +43,9 @@ class RHUpdate:
     #: left after the horizon [s], for the time-to-go terminal; None otherwise
     capture = None
     time_left = None
+    #: False when the "warm" branch is a cold solve too (Listing B.8 cold-starts every update):
+    #: a failed update is then not retried
+    warm_starts = True
 
     def parameters(self, x, t=0.0):  # pragma: no cover - interface
         raise NotImplementedError

@@ -101,8 +101,8 @@ def terminal_speed(scenario) -> float:
     d = math.hypot(bx - ax_, by - ay)
     if d <= 0:
         raise ScenarioError("the time-to-go terminal needs a goal away from the start", "mission.goal", scenario.source)
-    up, down = (float(a) for a in vehicle.line_accel(ca.DM([(bx - ax_) / d, (by - ay) / d]), relaxation))
-    if min(up, down) <= 0:
+    up, down = (float(a) for a in vehicle.line_accel(ca.DM([(bx - ax_) / d, (by - ay) / d]), relaxation, floor=0.0))
+    if min(up, down) <= 1e-9:
         raise ScenarioError("the vehicle cannot both speed up and brake along the start-goal line: the time-to-go "
                             "terminal has no crossing speed", "hybrid.terminal", scenario.source)
     return TERMINAL_SPEED_FACTOR * math.sqrt(2 * d * up * down / (up + down))
@@ -142,13 +142,12 @@ class TimeToGoTerms:
         distance = blend * rho + (1 - blend) * field.speed * T
         closing = blend * ca.dot(line, ground) + (1 - blend) * (-field.speed * ca.dot(grad, ground))
         # at the goal itself neither gives a direction: there n turns to the start-goal line
-        n = blend * line + (1 - blend) * heading + 0.05 * self.approach
+        n = blend * (line + 0.05 * self.approach) + (1 - blend) * heading
         n = n / ca.sqrt(ca.sumsqr(n) + 1e-6)
         vehicle = self.scenario.vehicle
         accel, brake = (a * TIME_TO_GO_BRAKE for a in vehicle.line_accel(n, self.relaxation))
-        stop = vehicle.braking_accel(n, self.relaxation) * TIME_TO_GO_BRAKE  # braking on a curve, too
         return dict(r=r, ground=ground, water=xN[2:4], distance=distance, closing=closing, heading=n,
-                    blend=blend, accel=accel, brake=brake, stop=stop)
+                    blend=blend, accel=accel, brake=brake)
 
 
 def time_to_go_terms(scenario, planner, relaxation=None):
@@ -168,6 +167,7 @@ def terminal_cost(scenario, planner, relaxation=None, terms=None):
             q = terms(xN, p)
             water, n = q["water"], q["heading"]
             across = water - ca.dot(water, n) * n
+            # a heuristic: the set's reach across n is taken as its weaker reach along n
             sideways = (1 + math.sqrt(2)) * ca.sqrt(ca.sumsqr(across) + 1e-6) / ca.fmin(q["accel"], q["brake"])
             along = double_integrator_time(q["distance"], q["closing"], q["accel"], q["brake"])
             return ca.sqrt(along ** 2 + sideways ** 2)

@@ -20,6 +20,8 @@ class ThesisRH(RHUpdate):
     the APF's intermediate state (the APF rolled out, inside the update Function,
     in a current-free planner); cold-started every update, as the Listing."""
 
+    warm_starts = False
+
     def __init__(self, scenario):
         tic = time.perf_counter()
         hyb = scenario.hybrid
