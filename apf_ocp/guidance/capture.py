@@ -11,7 +11,7 @@ length T <= ``CAPTURE_T_MAX`` horizons, and the state at T pinned to the goal at
 plant ends the run there).
 Each update re-solves it from the measured state, seeded with the last capture plan (or,
 the first time, the fixed-horizon plan); when it fails, the law goes back to the
-fixed-horizon NLP.  The controls of its first ``hybrid.step`` seconds are applied, each
+fixed-horizon NLP.  Its first whole intervals covering ``hybrid.step`` are applied, each
 for T/N; within the last step the whole plan is.
 """
 from __future__ import annotations
@@ -32,6 +32,11 @@ CAPTURE_T_MAX = 3.0
 CROSSING_SPEED = 0.25
 
 
+def towards_goal(scenario) -> float:
+    """+1 when the goal lies at or above the start in y, else -1."""
+    return 1.0 if scenario.goal[1] >= scenario.start[1] else -1.0
+
+
 def finish_line(scenario) -> float | None:
     """The y [m] at which the plant ends a run under ``finish = "line"`` (``finish_tol``
     short of the goal's y, on the start's side), else None.  A plan that ends at rest there
@@ -39,8 +44,7 @@ def finish_line(scenario) -> float | None:
     mission = scenario.mission
     if mission.finish != "line":
         return None
-    sign = 1.0 if scenario.goal[1] >= scenario.start[1] else -1.0
-    return scenario.goal[1] - sign * mission.finish_tol
+    return scenario.goal[1] - towards_goal(scenario) * mission.finish_tol
 
 
 class Capture:
@@ -53,7 +57,7 @@ class Capture:
         lbx, ubx = list(lbx), list(ubx)
         line = finish_line(scenario)
         if line is not None:  # the plant ends the run there: no plan may pass the line and come back
-            if scenario.goal[1] >= scenario.start[1]:
+            if towards_goal(scenario) > 0:
                 ubx[1] = min(ubx[1], line)
             else:
                 lbx[1] = max(lbx[1], line)
@@ -91,10 +95,9 @@ class Capture:
         p, line = np.array(p, float), finish_line(scenario)
         if line is not None:
             nx = (len(p) - 1) // 2
-            sign = 1.0 if scenario.goal[1] >= scenario.start[1] else -1.0
             p[nx + 1] = line
             if nx == 4:
-                p[nx + 2], p[nx + 3] = 0.0, sign * CROSSING_SPEED * scenario.mission.speed_tol
+                p[nx + 2], p[nx + 3] = 0.0, towards_goal(scenario) * CROSSING_SPEED * scenario.mission.speed_tol
         return p
 
     def solve(self, p, w0):

@@ -112,7 +112,6 @@ class SoundRH(RHUpdate):
                                     terminal_path=terminal_constraints(scenario, planner, self.relaxation, terms),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
                                     solver=hyb.solver, solver_options=opts, max_iter=hyb.max_iter, tol=1e-6)
-        self.capture, self.time_left = None, None
         if hyb.terminal == "time_to_go":  # its plans ride a braking constraint: an adaptive barrier takes a
             self.nlp.warm_ipopt = {"mu_strategy": "adaptive"}  # third fewer warm iterations (docs/time_to_go.md)
             xN, pN = ca.SX.sym("xN", nx), ca.SX.sym("p", self.nlp.np)
