@@ -76,8 +76,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, metavar="DIR", help="folder for the generated C")
     c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (dotted); repeatable")
-    c.add_argument("--solver", default="fatrop", help="RH / OCP solver: fatrop (default) or sqpmethod")
-    c.add_argument("--qpsol", default="qrqp", help="sqpmethod's QP solver: qrqp (libc and libm only), daqp, osqp")
+    c.add_argument("--solver", default=None, help="RH / OCP solver: fatrop or sqpmethod (default: the scenario's "
+                                                  "hybrid.solver / ocp.solver; fatrop where it says ipopt)")
+    c.add_argument("--qpsol", default=None, help="sqpmethod's QP solver: qrqp (libc and libm only), daqp, osqp "
+                                                 "(default: the scenario's hybrid.qpsol; qrqp for the OCP)")
     c.add_argument("--name", default="", help="prefix of every C symbol and file (default apf_ocp_METHOD)")
     c.add_argument("--build", action="store_true", help="compile DIR/bin/closed_loop and DIR/lib/libNAME.so")
     c.add_argument("--run", action="store_true", help="build and run the harness; print its JSON")

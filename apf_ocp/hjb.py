@@ -66,8 +66,9 @@ def _blend(t00, t10, t01, t11, sx, sy):
     return np.minimum(value, UNREACHABLE)
 
 
-def _interpolate(T, x0, y0, hx, hy, px, py):
-    """Bilinear interpolation of T (ny, nx) at the points (px, py); UNREACHABLE off the grid."""
+def interpolate(T, x0, y0, hx, hy, px, py):
+    """Bilinear interpolation of T (ny, nx) at the points (px, py) [m] of a grid with corner
+    (x0, y0) and spacing (hx, hy) [m]; UNREACHABLE off the grid."""
     ny, nx = T.shape
     fx, fy = (px - x0) / hx, (py - y0) / hy
     inside = np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
@@ -97,7 +98,7 @@ def _candidates(T, grid, rows, cols, theta, axis):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
         tau = np.where(g > 1e-9, tau, UNREACHABLE)
     px, py = grid.x[cols] + tau * gx, grid.y[rows] + tau * gy
-    return tau * grid.running_cost()[rows, cols] + _interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
+    return tau * grid.running_cost()[rows, cols] + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
 
 
 def _feet(grid, axis):

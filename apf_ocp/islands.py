@@ -106,26 +106,103 @@ class Island:
 
 
 #: points per interval (the node and evenly spaced ones after it) that the OCP and the
-#: hybrid keep outside every island, and the margin [m] they keep from its shore
+#: hybrid keep outside every island; the margin [m] they keep from its shore is
+#: ``mission.island_margin`` (this default when none is given)
 PATH_SAMPLES = 4
 PATH_MARGIN = 0.25
 
 
 def path_constraints(islands, step, samples: int = PATH_SAMPLES, margin: float = PATH_MARGIN):
     """``state_path(x, u, dt, t) -> [g <= 0]`` for :class:`~apf_ocp.transcription.MultipleShooting`:
-    the position at the node and at ``samples - 1`` points along the interval (the
-    discrete model ``step`` over fractions of dt) lies outside each island grown by
-    ``margin``, so the plan's path between nodes stays outside too (the check in
-    tests/test_islands.py re-simulates plans at 0.01 s)."""
+    the path of an interval, sampled at the node and ``samples - 1`` points along it (the
+    discrete model ``step`` over fractions of dt) and at its end, is a polyline whose every
+    chord stays outside each island grown by ``margin`` [m].
+
+    A chord p -> p' of length L (in the island's unit-circle coordinates, where the grown
+    island is the disc of radius rho) misses the disc when both ends satisfy
+    |p|^2 >= rho^2 + L^2 / 4: the nearest point of the chord's line is then at least rho
+    from the centre, or lies beyond an end.  So the constraint holds between the samples
+    too, whatever the interval's length: a plan cannot jump over a small rock between
+    two nodes (tunnelling), and the true path departs from its chords only by their sag,
+    which the margin covers (tests/test_islands.py re-simulates plans at 0.01 s).
+    """
     def state_path(x, u, dt, t):
+        points = [x[:2]] + [step(x, u, dt * j / samples, t)[:2] for j in range(1, samples + 1)]
         g = []
-        for j in range(samples):
-            p = x[:2] if j == 0 else step(x, u, dt * j / samples, t)[:2]
-            for island in islands:
-                grown = (1.0 + margin / island.size) ** 2
-                g.append(grown - island.level(p))
+        for island in islands:
+            A, c = ca.DM(island.matrix), ca.DM(island.center)
+            grown = (1.0 + margin / island.size) ** 2
+            local = [ca.mtimes(A, p - c) for p in points]
+            for j in range(samples):
+                half_chord = 0.25 * ca.sumsqr(local[j + 1] - local[j])
+                g.append(grown + half_chord - ca.sumsqr(local[j]))
+                g.append(grown + half_chord - ca.sumsqr(local[j + 1]))
         return g
     return state_path if islands else None
+
+
+def check_margin(islands, point, key: str, margin: float, source=None) -> None:
+    """Bad input when ``point`` (the start or the goal) lies within ``margin`` [m] of an
+    island's shore: no plan that keeps the margin can leave or reach it."""
+    for i, island in enumerate(islands):
+        clear = float(island.clearance(np.asarray(point, float)))
+        if clear < margin:
+            where = "inside" if clear < 0 else f"{clear:.3g} m from the shore of"
+            raise ScenarioError(f"({point[0]:g}, {point[1]:g}) is {where} island {i} (centre ({island.center[0]:g}, "
+                                f"{island.center[1]:g})), within the {margin:g} m that the planners keep from every "
+                                "shore (mission.island_margin)", key, source)
+
+
+def blocked(scenario, margin: float, cells: int = 400) -> str | None:
+    """Why no path joins the start to the goal, or None when one may: a flood fill from
+    the start over the water (between the banks, on the planner's data) on a raster of
+    about ``cells`` cells along the longer side, where a cell is land only when all its
+    corners lie inside one island grown by ``margin`` (islands are convex), so the fill
+    may find a way that is not there but never misses one wider than a cell."""
+    islands = scenario.islands
+    if not islands:
+        return None
+    pts = np.array([scenario.start, scenario.goal], float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    for island in islands:
+        r = max(island.semi_axes) + margin
+        lo, hi = np.minimum(lo, np.asarray(island.center) - r), np.maximum(hi, np.asarray(island.center) + r)
+    pad = 0.05 * float(np.max(hi - lo)) + 1.0
+    lo, hi = lo - pad, hi + pad
+    if scenario.width is not None:
+        lo[1], hi[1] = 0.0, scenario.width
+    h = float(np.max(hi - lo)) / cells
+    nx, ny = max(2, int(np.ceil((hi[0] - lo[0]) / h))), max(2, int(np.ceil((hi[1] - lo[1]) / h)))
+    xs, ys = np.linspace(lo[0], hi[0], nx + 1), np.linspace(lo[1], hi[1], ny + 1)
+    corners = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)  # (nx+1, ny+1, 2)
+    land = np.zeros((nx, ny), bool)
+    for island in islands:
+        inside = island.level(corners) < (1.0 + margin / island.size) ** 2
+        land |= inside[:-1, :-1] & inside[1:, :-1] & inside[:-1, 1:] & inside[1:, 1:]
+
+    def cell(p):
+        return (min(nx - 1, max(0, int((p[0] - lo[0]) / h))), min(ny - 1, max(0, int((p[1] - lo[1]) / h))))
+    a, b = cell(scenario.start), cell(scenario.goal)
+    if land[a] or land[b]:
+        return None  # check_margin speaks of these
+    seen = np.zeros_like(land)
+    seen[a] = True
+    front = [a]
+    while front:  # breadth first, a whole front at a time
+        fx, fy = np.array(front).T
+        nxt = set()
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            gx, gy = fx + dx, fy + dy
+            ok = (gx >= 0) & (gx < nx) & (gy >= 0) & (gy < ny)
+            gx, gy = gx[ok], gy[ok]
+            ok = ~land[gx, gy] & ~seen[gx, gy]
+            seen[gx[ok], gy[ok]] = True
+            nxt.update(zip(gx[ok].tolist(), gy[ok].tolist()))
+        if seen[b]:
+            return None
+        front = list(nxt)
+    return (f"no path joins the start to the goal: the islands, grown by mission.island_margin = {margin:g} m, "
+            + ("close the river from bank to bank" if scenario.width is not None else "enclose one of them"))
 
 
 def check_outside(islands, point, key) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 from .discretization import step_function, thesis_step
 from .domain import check_current, grid_bounds
 from .errors import ScenarioError
-from .islands import path_constraints
+from .islands import check_margin, path_constraints
 from .model import Model, compile_model
 from .simulate import goal_state, initial_state
 from .transcription import MultipleShooting
@@ -75,6 +75,9 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
     line = np.linspace(scenario.start, scenario.goal, 21).T  # a current that is not finite there is bad input
     check_current(model, line, "on the straight line from the start to the goal")
     check_current_speed(model, line)
+    margin = scenario.mission.island_margin
+    for key, point in (("mission.start", scenario.start), ("mission.goal", scenario.goal)):
+        check_margin(scenario.islands, point, key, margin, scenario.source)
     nx = len(vehicle.states)
     relaxation = vehicle.relaxation(scenario.wind) if relaxed else None
     if relaxed and relaxation is None:
@@ -107,9 +110,19 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
     nlp = MultipleShooting(step, nx, nu, settings.nodes, lbu=lbu, ubu=ubu, lbx=lbx, ubx=ubx, path=path,
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
                            tol=settings.tol, free_terminal=(0,) if settings.free_final_x else (),
-                           state_path=path_constraints(scenario.islands, step), symbolic=symbolic,
-                           solver_options=solver_options)
+                           state_path=path_constraints(scenario.islands, step, margin=margin), symbolic=symbolic,
+                           solver_options=solver_options, terminal_map=ground_frame(planner, nx) if vehicle.has_velocity_state else None)
     return OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic, settings, relaxation)
+
+
+def ground_frame(planner: Model, nx: int) -> ca.Function | None:
+    """``(x, t) -> x`` with a velocity through the water replaced by the ground velocity
+    (water velocity + the planner's current at x, t), so the OCP's terminal velocity is
+    ``mission.goal_velocity`` over the ground: a boat stops over the ground where a
+    current flows (for vehicles whose states 2 and 3 are the velocity through the water)."""
+    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
+    cur = planner.planner_current(x[:2], t)
+    return ca.Function("ground_frame", [x, t], [ca.vertcat(x[:2], x[2] + cur[0], x[3] + cur[1], x[4:])])
 
 
 # ---------------------------------------------------------------- solving

@@ -7,10 +7,9 @@ from dataclasses import asdict
 import numpy as np
 
 from .checks import integer
-from .contact import first_contact
 from .discretization import step_function
-from .domain import left_grids
 from .errors import ScenarioError
+from .islands import blocked
 from .initial_guess import rollout
 from .model import Model
 from .ocp_problem import CHECK_SUBSTEPS, PROPAGATE_SPLIT, OCPProblem, build_ocp
@@ -41,62 +40,64 @@ def run_ocp(scenario, progress=None, starts=None, **options) -> "Result":
 
 
 def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
+    """The Result of an OCP solve, judged as every closed loop is judged (docs/api.md#statuses):
+    the plan's controls are re-simulated on the true plant (RK4, ``PROPAGATE_SPLIT`` x 8
+    substeps an interval, contact tested on those substeps' chords, not on chords between
+    nodes).  A plan that meets a bank or an island there is ``hit_bank`` / ``collision``; one
+    that ends beyond ``goal_tol`` of the goal, or at a ground velocity beyond ``speed_tol`` of
+    ``mission.goal_velocity``, is ``not_converged``.  Only a plan whose re-simulation arrives is
+    reported as the plan; otherwise the re-simulated run is the trajectory."""
     sc, settings, model = problem.scenario, problem.settings, problem.model
+    mission = sc.mission
     N = problem.nodes
-    t = np.linspace(0.0, best.t_f, N + 1)
     x0 = initial_state(sc)
     truth = propagate(model, x0, best.controls, best.t_f)
     goal = goal_state(sc)
     miss = truth[-1][:2] - goal[:2]
     if settings.free_final_x:  # only the far bank's y is a target
         miss = miss[1:]
+    ground = np.asarray(model.ground_velocity(truth[-1], best.controls[-1], best.t_f)).ravel()
     check = {"final_state": truth[-1].tolist(),
              "position_error": float(np.linalg.norm(miss)),
+             "ground_speed_error": float(np.linalg.norm(ground - np.asarray(mission.goal_velocity))),
              "integrator": f"RK4, {CHECK_SUBSTEPS} substeps per interval, true current"}
     if sc.vehicle.has_velocity_state:
         check["velocity_error"] = float(np.linalg.norm(truth[-1][2:4] - goal[2:4]))
     knows = settings.knowledge_scale if sc.planner_current is None else -1.0  # a forecast is not the truth
+    plan_is_model = knows == 1.0 and settings.discretization == "rk4"
+    roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
+    arrived = check["position_error"] <= mission.goal_tol and check["ground_speed_error"] <= mission.speed_tol
+    status, message, prefix = None, "", ""
     if not best.success:
         status = "infeasible" if "nfeasible" in best.return_status else "not_converged"
         message = f"solver: {best.return_status}"
+        why = blocked(sc, mission.island_margin) if sc.islands else None
+        if why:
+            status, message = "infeasible", f"{why} (solver: {best.return_status})"
+    if best.success and plan_is_model and roll.ended not in ENDINGS and arrived:
+        t, states, controls = np.linspace(0.0, best.t_f, N + 1), best.states, best.controls
+        control_t, ended = t, "plan"
+        status, message = "converged", f"solver: {best.return_status}"
     else:
-        status, message = None, ""
-    if knows == 1.0 and settings.discretization == "rk4":
-        states = best.states  # the plan is the trajectory
-        status = status or "converged"
-        message = message or f"solver: {best.return_status}"
-    else:
-        states = truth  # what happens in the true stream when the plan is applied open loop
-        if settings.discretization == "thesis" and knows == 1.0:
-            states = best.states
-            status = status or "converged"
-            message = message or (f"solver: {best.return_status}; on the true plant the plan ends "
-                                  f"{check['position_error']:.2f} m from the goal (the thesis discretization's model "
-                                  "is not the stream)")
-    controls, control_t = best.controls, np.linspace(0.0, best.t_f, len(best.controls) + 1)
-    ended = "plan"
-    contact = first_contact(sc, np.asarray(states)[:, :2].T)  # a plan that leaves the river (ocp.banks = false)
-    if contact is not None and states is best.states and best.success:
-        k, s = contact.segment, contact.fraction
-        end = states[k] + s * (states[k + 1] - states[k])
-        if contact.kind == "bank":
-            end[1] = contact.bank_y
-        states, t = np.vstack([states[:k + 1], end]), np.append(t[:k + 1], t[k] + s * (t[k + 1] - t[k]))
-        controls, control_t = controls[:k + 1], t
-        status = "hit_bank" if contact.kind == "bank" else "collision"
-        message = f"the plan reaches {'a bank' if contact.kind == 'bank' else 'an island'} at t = {t[-1]:.3f} s"
-    off_grid = left_grids(model.grids, np.asarray(states)[:, :2].T, t)[0] >= 0 if model.grids else False
-    if not (knows == 1.0 or settings.discretization == "thesis") or not best.success or off_grid:
-        # the propagated OCP, and any plan whose solve failed (its states need not satisfy the model,
-        # nor start at the start): the plan's controls open loop on the true plant, which ends the run
-        # at the finish line, a bank or an island (or, a plan that leaves the true field's data, there)
-        roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
-        t, states, controls, control_t, ended = roll.t, roll.states, roll.controls, roll.t, roll.ended
-        if ended in ENDINGS:
-            status, message = None, roll.detail
+        # what happens in the true stream when the plan is played open loop: the propagated
+        # OCP, a failed solve (its states need not satisfy the model), a thesis-discretized
+        # plan, a plan that meets a bank or an island or misses the goal on the true plant
+        t, states, controls, control_t = roll.t, roll.states, roll.controls, roll.t
+        ended = roll.ended if roll.ended != "t_max" else "plan"
+        if roll.ended in ENDINGS:
+            status, message = None, f"the plan, re-simulated on the true plant: {roll.detail}"
+            if roll.ended == "collision" and problem.nodes < 4 * len(sc.islands) + 30:
+                message += " (more intervals, ocp.nodes, let the plan follow the shore)"
+        elif best.success and not arrived:  # not_converged, its reasons from the re-simulated run
+            prefix = ("the plan, re-simulated on the true plant, does not arrive"
+                      + (" (the thesis discretization's model is not the stream)"
+                         if settings.discretization == "thesis" else ""))
+        elif best.success:
+            status, message = "converged", f"solver: {best.return_status}"
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
-             "resimulated": {"x": truth[:, 0].tolist(), "y": truth[:, 1].tolist()},  # the plan on the plant
+             "resimulated": {"x": roll.states[:, 0].tolist(), "y": roll.states[:, 1].tolist(),
+                             "ended": roll.ended},  # the plan on the plant
              "starts": [{"guess": s.extra.get("guess", "given"), "t_f": s.t_f, "success": s.success,
                          "iterations": s.iterations, "solve_s": s.solve_s, "status": s.return_status}
                         for s in sols],
@@ -107,6 +108,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
                        solve_s=solve_s, step_times=[], iterations=sum(s.iterations for s in sols),
                        ended=ended, settings={"ocp": asdict(settings)}, extra=extra, status=status,
                        message=message)
+    if prefix and res.status == "not_converged":
+        res.message = f"{prefix}: {res.message}"
     res.compute.steps = len(sols)
     res.compute.per_step_median_s = float(np.median([s.solve_s for s in sols]))
     res.compute.per_step_max_s = float(np.max([s.solve_s for s in sols]))

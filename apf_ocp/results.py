@@ -111,24 +111,14 @@ class Result:
         write_text_atomic(path, self.to_json() + "\n")
 
     def summary(self) -> str:
-        """One line, led by the status and the message.  A run that did not converge
-        says so before any metric; for an OCP it gives the miss of the plan
-        re-simulated on the true plant (``open_loop_check``), not the plan's own end."""
+        """One line, led by the status and the message, then the metrics.  An OCP that did
+        not converge reports its plan re-simulated on the true plant, so its metrics are that
+        run's (docs/api.md#statuses)."""
         def f(value, digits=3):
             return "n/a" if not isinstance(value, (int, float)) else f"{value:.{digits}f}"
         head = f"{self.method} on {self.scenario}: {self.status}" + (f": {self.message}" if self.message else "")
-        check = self.extra.get("open_loop_check")
-        miss = check.get("position_error") if isinstance(check, dict) else None
-        if not self.converged and isinstance(miss, (int, float)):
-            head += f"; the plan re-simulated on the true plant ends {f(miss)} m from the goal"
-        knows = self.settings.get("ocp", {}).get("knows_current") if isinstance(self.settings, dict) else None
-        if not self.converged and isinstance(miss, (int, float)) and knows in (True, "full", 1.0):
-            # with full knowledge the trajectory is the plan: its end is no measure of success
-            where = (f"the plan's own end {f(self.position_error)} m from the goal "
-                     f"(x-distance {f(self.x_distance_from_goal)} m)")
-        else:
-            where = (f"x-distance from goal = {f(self.x_distance_from_goal)} m, position error = "
-                     f"{f(self.position_error)} m")
+        where = (f"x-distance from goal = {f(self.x_distance_from_goal)} m, position error = "
+                 f"{f(self.position_error)} m")
         c = self.compute
         return (f"{head}; t_f = {f(self.t_f)} s, {where}, final speed = {f(self.final_speed)} m/s, "
                 f"total distance = {f(self.total_distance, 2)} m; compute {f(c.total_s)} s "

@@ -70,8 +70,10 @@ class Mission:
     ``goal_tol`` [m] of the goal at a speed below ``speed_tol`` [m/s].  A run also
     ends at ``t_max`` [s], and as ``diverged`` when its ground speed passes
     ``max_speed`` [m/s] (a sanity bound: no boat here goes that fast).  A run has
-    converged when its final position is within ``goal_tol`` and its final ground
-    speed within ``speed_tol``.
+    converged when its final position is within ``goal_tol`` and its ground velocity
+    within ``speed_tol`` of ``goal_velocity`` (a ground velocity [m/s]), for every method:
+    the OCP's plan is judged so once re-simulated on the true plant.  The planners (the
+    OCP, the hybrid's NLPs) keep ``island_margin`` [m] from every island's shore.
     """
     start_velocity: tuple = (0.0, 0.0)
     goal_velocity: tuple = (0.0, 0.0)
@@ -81,6 +83,7 @@ class Mission:
     goal_tol: float = 1.0
     speed_tol: float = 0.5
     max_speed: float = 1000.0
+    island_margin: float = 0.25
 
     def __post_init__(self):
         _store(self,
@@ -91,7 +94,8 @@ class Mission:
                finish_tol=number(self.finish_tol, "mission.finish_tol", positive=True),
                goal_tol=number(self.goal_tol, "mission.goal_tol", positive=True),
                speed_tol=number(self.speed_tol, "mission.speed_tol", positive=True),
-               max_speed=number(self.max_speed, "mission.max_speed", positive=True))
+               max_speed=number(self.max_speed, "mission.max_speed", positive=True),
+               island_margin=number(self.island_margin, "mission.island_margin", nonnegative=True))
 
 
 @dataclass(frozen=True)

@@ -123,7 +123,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     t_max = mission.t_max if t_max is None else t_max
     if x0 is None:
         x0 = initial_state(scenario)
-    goal = np.asarray(scenario.goal, float)
+    goal, goal_velocity = np.asarray(scenario.goal, float), np.asarray(mission.goal_velocity, float)
     start_y, goal_y = scenario.start[1], scenario.goal[1]
     line_y = goal_y if mission.finish == "line" else None
     if t_max / law.hold > MAX_STEPS:
@@ -193,7 +193,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
                 roll.ended = "finish_line"
                 break
             if mission.finish == "goal" or law.stops_at_goal:
-                speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u, t)).ravel()))
+                speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u, t)).ravel() - goal_velocity))
                 if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
                     roll.ended = "goal"
                     break

@@ -28,12 +28,14 @@ from .checks import number
 from .errors import ScenarioError
 from .fields import ScaledField
 from .gridded import grid_fields
-from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo
+from .hjb import UNREACHABLE, ZermeloGrid, interpolate, solve_zermelo
 from .splines import spline_function
 from .vehicles import HeadingBoat, Motorboat, Sailboat
 
 #: cells along the longer side of the default grid
 DEFAULT_CELLS = 200
+#: headings tried per step of the characteristic path
+PATH_HEADINGS = 360
 #: the default box in open water reaches this fraction of the start-goal distance beyond them
 MARGIN = 0.5
 
@@ -50,6 +52,7 @@ class TimeToGo:
     goal: tuple
     current: object = field(repr=False, default=None)  # the CasADi Function r -> (u, v) it was solved in
     speed_function: object = field(repr=False, default=None)  # heading [rad] -> speed [m/s], or None: ``speed``
+    islands: tuple = ()  # the scenario's islands (the path never enters one)
     info: dict = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -79,51 +82,67 @@ class TimeToGo:
         """T at one point [s] (the interpolant)."""
         return float(self.at()(ca.vertcat(float(x), float(y))))
 
-    def velocity(self, p) -> np.ndarray:
-        """dx/dt [m/s] at p on the optimal heading: U + V(a) a with a the heading that makes
-        T fall fastest (a = -grad T / |grad T| for a boat of one speed)."""
-        if "grad" not in self._cache:
-            r = ca.SX.sym("r", 2)
-            self._cache["grad"] = ca.Function("grad_T", [r], [ca.gradient(self.at()(r), r), self.current(r)])
-        g, uv = (np.asarray(v).ravel() for v in self._cache["grad"](p))
-        if self.speed_function is None:
-            return uv - self.speed * g / (np.linalg.norm(g) + 1e-300)
-        theta = np.linspace(0.0, 2 * math.pi, 720, endpoint=False)
-        V = self.speed_function(theta)
-        k = int(np.argmin(V * (g[0] * np.cos(theta) + g[1] * np.sin(theta))))
-        return uv + V[k] * np.array([math.cos(theta[k]), math.sin(theta[k])])
-
     def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None):
-        """(t, positions (n, 2)): the path from ``start`` on the optimal heading
-        (:meth:`velocity`; RK4, a quarter cell per step), until the goal is within one
-        cell; the last step goes straight to it."""
+        """(t [s], positions (n, 2) [m]): the path from ``start`` that follows the field's
+        descent to the goal, until the goal is within one cell; the last step goes
+        straight to it.
+
+        Each step holds the heading that makes the grid's T (bilinear between its nodes, as
+        the HJB scheme reads it) lowest one cell of travel ahead, and integrates
+        dx/dt = U + V(heading) over a quarter cell (RK4).  Blocked nodes (islands) are
+        unreachable, and a heading whose step ends in an island (``Island.level`` < 1) is
+        never taken, so the path goes round the islands as T does; its duration is T(start)
+        to the grid's error.  A path that can descend no further (the goal unreachable)
+        ends there, without the straight leg."""
         goal = np.asarray(self.goal, float)
+        h = self.resolution
+        hx, hy = float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0])
+        grid = np.where(np.isfinite(self.values), self.values, UNREACHABLE)
+        theta = np.linspace(0.0, 2 * math.pi, PATH_HEADINGS, endpoint=False)
+        heads = np.column_stack([np.cos(theta), np.sin(theta)])
+        V = self.speed + 0.0 * theta if self.speed_function is None else np.asarray(self.speed_function(theta), float)
         umax = float(np.max(np.hypot(*self._current_grid())))
-        vmax = self.speed if self.speed_function is None else float(np.max(self.speed_function(
-            np.linspace(0.0, 2 * math.pi, 360))))
-        dt = self.resolution / steps_per_cell / (vmax + umax)
+        dt = h / steps_per_cell / (float(V.max()) + umax)
         t_max = t_max if t_max is not None else 10.0 * self(start[0], start[1]) + 10.0 * dt
+        flow = lambda q: np.asarray(self.current(q)).ravel()  # noqa: E731
         p, t = np.asarray(start, float), 0.0
         ts, ps = [0.0], [p.copy()]
-        f = self.velocity
-        while t < t_max and np.linalg.norm(p - goal) > self.resolution:
-            k1 = f(p)
-            k2 = f(p + 0.5 * dt * k1)
-            k3 = f(p + 0.5 * dt * k2)
-            k4 = f(p + dt * k3)
+        reached = True
+        while np.linalg.norm(p - goal) > h:
+            g = flow(p) + V[:, None] * heads  # the ground velocity of each heading (k, 2)
+            speed = np.hypot(g[:, 0], g[:, 1]) + 1e-300
+            ahead = p + g * (h / speed)[:, None]
+            score = interpolate(grid, self.x[0], self.y[0], hx, hy, ahead[:, 0], ahead[:, 1]) + h / speed
+            score = np.where(self._in_island(p + dt * g), np.inf, score)
+            k = int(np.argmin(score))
+            if t >= t_max or not score[k] < UNREACHABLE / 2:
+                reached = False
+                break
+            w = V[k] * heads[k]  # the velocity through the water, held over the step
+            k1 = flow(p) + w
+            k2 = flow(p + 0.5 * dt * k1) + w
+            k3 = flow(p + 0.5 * dt * k2) + w
+            k4 = flow(p + dt * k3) + w
             p = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             t += dt
             ts.append(t)
             ps.append(p.copy())
         # the last piece: straight to the goal in the local current (uniform-current Zermelo)
         d = goal - p
-        c = np.asarray(self.current(p)).ravel()
-        V = self.speed if self.speed_function is None else float(self.speed_function(math.atan2(d[1], d[0])))
-        a2, b = V ** 2 - c @ c, d @ c
-        if a2 > 0:
+        c = flow(p)
+        Vd = self.speed if self.speed_function is None else float(self.speed_function(math.atan2(d[1], d[0])))
+        a2, b = Vd ** 2 - c @ c, d @ c
+        if reached and a2 > 0:
             ts.append(t + (-b + math.sqrt(b * b + a2 * (d @ d))) / a2)
             ps.append(goal.copy())
         return np.array(ts), np.array(ps)
+
+    def _in_island(self, points) -> np.ndarray:
+        """Which of ``points`` (k, 2) [m] lie inside an island (level < 1)."""
+        inside = np.zeros(len(points), bool)
+        for island in self.islands:
+            inside |= island.level(points) < 1.0
+        return inside
 
     def _current_grid(self):
         X, Y = np.meshgrid(self.x, self.y)
@@ -275,7 +294,8 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
         raise ScenarioError(f"the time-to-go sweeps did not settle in {info['sweeps']} sweeps (last change "
                             f"{info['change']:.3g} s): try another resolution", "resolution", scenario.source)
     T = np.where(T >= UNREACHABLE / 2, np.inf, T)
-    return TimeToGo(xs, ys, T, speed, (gx, gy), current=current, speed_function=speed_function, info=info)
+    return TimeToGo(xs, ys, T, speed, (gx, gy), current=current, speed_function=speed_function,
+                    islands=tuple(scenario.islands), info=info)
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
@@ -329,7 +349,8 @@ def _load(path, scenario, key):
         speed_function = None
     info["loaded_from"] = path
     return TimeToGo(xs, ys, T, speed, tuple(float(g) for g in scenario.goal),
-                    current=believed_current(scenario, knowledge_scale), speed_function=speed_function, info=info)
+                    current=believed_current(scenario, knowledge_scale), speed_function=speed_function,
+                    islands=tuple(scenario.islands), info=info)
 
 
 def _save(path, field_) -> None:

@@ -77,7 +77,9 @@ class MultipleShooting:
     ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
     ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
-    indices in ``free_terminal``; ``terminal_path(x_N, p)`` adds inequalities g <= 0
+    indices in ``free_terminal``; ``terminal_map(x_N, t_N)`` (an SX Function, default the
+    identity) maps the last state to what is pinned, so a velocity through the water can be
+    pinned as a ground velocity; ``terminal_path(x_N, p)`` adds inequalities g <= 0
     on the last state.  Parameters p = [x_start, x_goal, extra..., t0]
     (t0 [s] the absolute time of the first node; 0 unless the fields change in time).
     """
@@ -85,7 +87,8 @@ class MultipleShooting:
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
                  path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
                  solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
-                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX", terminal_path=None):
+                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX", terminal_path=None,
+                 terminal_map=None):
         if terminal not in ("fixed", "free"):
             raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
         tic = time.perf_counter()
@@ -165,7 +168,9 @@ class MultipleShooting:
         xN = Z[N][:nx]
         if terminal == "fixed":
             pinned = [i for i in range(nx) if i not in set(free_terminal)]
-            add_g(ca.vertcat(*[xN[i] - x_goal[i] for i in pinned]), [0.0] * len(pinned), [0.0] * len(pinned))
+            tN = t0 + (Z[N][nx] if self.fixed_time is None else self.fixed_time)
+            yN = xN if terminal_map is None else terminal_map(xN, tN)
+            add_g(ca.vertcat(*[yN[i] - x_goal[i] for i in pinned]), [0.0] * len(pinned), [0.0] * len(pinned))
         if terminal_path is not None:
             gN = terminal_path(xN, p)
             add_g(gN, [-math.inf] * gN.numel(), [0.0] * gN.numel())

@@ -292,3 +292,28 @@ def test_the_step_allocates_nothing(tmp_path, solver):
                          json.loads(run.stdout)["updates"])
     assert counts[0][1] == 0 and counts[20][1] >= 20
     assert counts[20][0] == counts[0][0], counts
+
+
+@pytest.mark.parametrize("sets, flags, solver, says", [
+    (["hybrid.solver='sqpmethod'", "hybrid.qpsol='daqp'"], [], ("sqpmethod", "daqp"), False),
+    ([], [], ("fatrop", "qrqp"), True),                    # the scenario's ipopt: fatrop, said on stderr
+    (["hybrid.solver='sqpmethod'"], ["--solver", "fatrop"], ("fatrop", "qrqp"), False),  # --solver overrides
+])
+def test_codegen_follows_the_scenarios_solver(tmp_path, sets, flags, solver, says):
+    """The export's RH solver is the scenario's hybrid.solver (and qpsol), fatrop where
+    it says ipopt (one stderr line), and --solver overrides it (issue 22)."""
+    run = subprocess.run([sys.executable, "-m", "apf_ocp", "codegen", str(MOTORBOAT), "--method", "hybrid",
+                          "--out", str(tmp_path), *flags, *[a for s in sets for a in ("--set", s)]],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert (manifest["settings"]["solver"], manifest["settings"]["qpsol"]) == solver
+    assert manifest["notes"]["rh_nlp"]["solver"] == solver[0]
+    assert ("hybrid.solver = ipopt has no C export" in run.stderr) == says
+
+
+def test_codegen_of_the_ocp_follows_ocp_solver():
+    sc = apf_ocp.load_scenario(MOTORBOAT, ["ocp.solver='sqpmethod'"])
+    assert codegen.scenario_solver(sc, "ocp") == ("sqpmethod", "qrqp", None)
+    solver, _, note = codegen.scenario_solver(apf_ocp.load_scenario(MOTORBOAT), "ocp")
+    assert solver == "fatrop" and "ocp.solver = ipopt" in note

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -28,15 +29,38 @@ from .manifest import CodegenSettings, Manifest, export_hash
 from .writer import write
 
 __all__ = ["CodegenSettings", "Manifest", "generate", "build", "load", "run_harness", "linked_libraries",
-           "METHODS", "SOLVERS"]
+           "scenario_solver", "METHODS", "SOLVERS"]
 
 
-def _settings(settings, method: str) -> CodegenSettings:
+def scenario_solver(scenario, method: str) -> tuple[str, str, str | None]:
+    """(solver, qpsol, note): the C export's NLP solver as the scenario sets it, for
+    ``generate`` when its settings leave ``solver`` / ``qpsol`` None.  The hybrid takes
+    ``hybrid.solver`` and ``hybrid.qpsol``, the OCP ``ocp.solver`` (its QP solver qrqp),
+    the APF and the continuous law fatrop (they have no NLP).  IPOPT does not generate
+    self-contained C: where the scenario says ipopt the export is fatrop, and ``note``
+    says so (otherwise None)."""
+    if method not in ("hybrid", "ocp"):
+        return "fatrop", "qrqp", None
+    own = scenario.hybrid if method == "hybrid" else scenario.ocp
+    qpsol = scenario.hybrid.qpsol if method == "hybrid" else "qrqp"
+    if own.solver in SOLVERS:
+        return own.solver, qpsol, None
+    return "fatrop", qpsol, (f"codegen: the scenario's {method}.solver = {own.solver} has no C export (IPOPT "
+                             "does not generate self-contained C); exporting fatrop (--solver to choose)")
+
+
+def _settings(settings, method: str, scenario) -> CodegenSettings:
     if settings is None:
         settings = CodegenSettings()
     if not isinstance(settings, CodegenSettings):
         raise ScenarioError(f"settings must be a CodegenSettings, not {type(settings).__name__}", "settings",
                             "<python>")
+    if settings.solver is None or settings.qpsol is None:
+        solver, qpsol, note = scenario_solver(scenario, method)
+        if settings.solver is None and note:
+            sys.stderr.write(note + "\n")
+        settings = replace(settings, solver=solver if settings.solver is None else settings.solver,
+                           qpsol=qpsol if settings.qpsol is None else settings.qpsol)
     name = settings.name or f"apf_ocp_{method}"
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", name):
         raise ScenarioError(f"{name!r} is not a C identifier (letters, digits, _; not starting with a digit)",
@@ -60,7 +84,7 @@ def generate(scenario, method: str, out_dir, settings: CodegenSettings | None = 
     if method not in METHODS:
         raise ScenarioError(f"unknown method {method!r} for code generation; available: {', '.join(METHODS)}",
                             "--method", "<codegen>")
-    settings = _settings(settings, method)
+    settings = _settings(settings, method, scenario)
     out_dir = Path(out_dir)
     digest = export_hash(scenario, method, settings)
     old = Manifest.read(out_dir)
