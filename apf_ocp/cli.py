@@ -16,7 +16,7 @@ from .cli_solve import cmd_plot, cmd_solve
 from .cli_support import check_output_folder, check_output_path, log, probe, progress
 
 _progress = progress  # its old name (tests, scripts)
-from .errors import ScenarioError, caused_by_interrupt
+from .errors import ScenarioError, caused_by_interrupt, still_building
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -205,6 +205,17 @@ def cmd_codegen(args) -> int:
     return EXIT_OK
 
 
+def interrupted() -> int:
+    """Ctrl-C: say so, exit 130.  When an NLP build was abandoned mid-way (it runs on in
+    a thread, ``errors.interruptible``) the process ends here, at once: the interpreter's
+    own exit would destroy CasADi's objects under it and abort."""
+    print("interrupted", file=sys.stderr, flush=True)
+    if still_building():
+        sys.stdout.flush()
+        os._exit(EXIT_INTERRUPTED)
+    return EXIT_INTERRUPTED
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -217,12 +228,10 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupted()
     except Exception as exc:  # a failure inside a solver or a bug: say so, briefly
         if caused_by_interrupt(exc):  # Ctrl-C inside a CasADi call can surface as a SystemError
-            print("interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return interrupted()
         if os.environ.get("APF_OCP_DEBUG"):
             raise
         print(f"failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "

@@ -136,6 +136,86 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
     return ca.Function("apf_plan_guess", [x0, t0], [nlp.pack(states, us)], ["x", "t"], ["w"])
 
 
+def path_guess(problem, path, T: float) -> np.ndarray:
+    """The polyline ``path`` ((n, 2) [m], start to goal) travelled in ``T`` [s] as a guess on
+    the OCP grid: a vehicle with a velocity state goes rest to rest along it (as
+    :func:`line_guess`), velocities through the water from the ground velocity less the
+    planner's current, the default controls; the heading boat at a steady pace, its
+    headings those of its velocity through the water."""
+    sc, N = problem.scenario, problem.nodes
+    path = np.asarray(path, float)
+    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+    s = np.linspace(0.0, 1.0, N + 1)
+    rest_to_rest = sc.vehicle.has_velocity_state
+    along = ((3 * s ** 2 - 2 * s ** 3) if rest_to_rest else s) * arc[-1]
+    states = np.zeros((N + 1, len(sc.vehicle.states)))
+    states[:, 0], states[:, 1] = np.interp(along, arc, path[:, 0]), np.interp(along, arc, path[:, 1])
+    T = min(T, problem.settings.t_f_max)
+    if not rest_to_rest:
+        current = np.asarray(problem.planner.planner_current(states[:-1, :2].T, 0.0)).T
+        water = np.diff(states[:, :2], axis=0) / (T / N) - current
+        return problem.nlp.pack(states, np.arctan2(water[:, 1], water[:, 0])[:, None], T)
+    tangent = np.gradient(states[:, :2], axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-300
+    ground = tangent * (6.0 * s * (1.0 - s) / T * arc[-1])[:, None]
+    current = np.asarray(problem.planner.planner_current(states[:, :2].T, 0.0)).T
+    states[:, 2:4] = ground - current
+    states[0], states[-1] = initial_state(sc), goal_state(sc)
+    controls = np.broadcast_to(default_controls(problem), (N, problem.nlp.nu))
+    return problem.nlp.pack(states, controls, T)
+
+
+#: islands whose grown shore comes within this fraction of the start-goal distance of the
+#: straight line are on the way; at most DETOUR_ISLANDS of them (the nearest) get a side each
+DETOUR_CORRIDOR = 0.15
+DETOUR_ISLANDS = 3
+
+
+def detour_guesses(problem) -> list[tuple[str, np.ndarray]]:
+    """One guess per way round the islands on the way (homotopy classes): for each choice
+    of side (left or right of the start-goal line) for each island near the line, the
+    polyline through a waypoint beside each island (its extent across the line, the
+    margin and a tenth of its size further out), in the order they come along the line,
+    travelled in the heuristic time stretched by the path's length.  Choices whose
+    waypoint is off the water (past a bank, inside another island) are left out."""
+    sc = problem.scenario
+    margin = sc.mission.island_margin
+    a, b = np.asarray(sc.start, float), np.asarray(sc.goal, float)
+    d = b - a
+    length = float(np.hypot(*d))
+    if not sc.islands or length == 0.0:
+        return []
+    e = d / length
+    n = np.array([-e[1], e[0]])  # left of the line
+    near = []
+    for island in sc.islands:
+        c = np.asarray(island.center, float)
+        along = float(np.clip((c - a) @ e, 0.0, length))
+        offset = float(np.hypot(*(c - (a + along * e))))
+        extent = float(np.hypot(*(np.linalg.inv(island.matrix).T @ n)))  # half-width across the line
+        if offset - extent - margin <= DETOUR_CORRIDOR * length and 0.0 < (c - a) @ e < length:
+            near.append((offset - extent, along, c, extent + margin + 0.1 * island.size + 1.0))
+    near = sorted(sorted(near, key=lambda q: q[0])[:DETOUR_ISLANDS], key=lambda q: q[1])
+    T0 = time_guess(problem)
+    out = []
+    for sides in range(2 ** len(near)):
+        points, label = [a], []
+        for i, (_, along, c, reach) in enumerate(near):
+            side = 1.0 if (sides >> i) & 1 == 0 else -1.0
+            base = a + (((c - a) @ e)) * e  # the centre's foot on the line
+            across = float((c - base) @ n) + side * reach
+            points.append(base + across * n)
+            label.append("L" if side > 0 else "R")
+        points.append(b)
+        path = np.array(points)
+        wet = all(sc.width is None or 0.0 <= p[1] <= sc.width for p in path[1:-1])
+        wet = wet and all(island.clearance(p) > margin for p in path[1:-1] for island in sc.islands)
+        if wet:
+            stretch = float(np.sum(np.hypot(*np.diff(path, axis=0).T))) / length
+            out.append((f"detour {''.join(label)}", path_guess(problem, path, T0 * stretch)))
+    return out
+
+
 def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     """(w, label): the time-to-go field's characteristic path from the start (see
     :mod:`apf_ocp.time_to_go`), resampled onto the OCP grid.
@@ -155,19 +235,7 @@ def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     label = f"time-to-go characteristic (T = {float(t[-1]):.4f} s, {ttg.resolution:g} m grid)"
     if sc.vehicle.has_velocity_state:
         T = time_guess(problem)
-        arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
-        s = np.linspace(0.0, 1.0, N + 1)
-        along = (3 * s ** 2 - 2 * s ** 3) * arc[-1]  # rest to rest, as line_guess
-        states = np.zeros((N + 1, len(sc.vehicle.states)))
-        states[:, 0], states[:, 1] = np.interp(along, arc, path[:, 0]), np.interp(along, arc, path[:, 1])
-        tangent = np.gradient(states[:, :2], axis=0)
-        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-300
-        ground = tangent * (6.0 * s * (1.0 - s) / T * arc[-1])[:, None]
-        current = np.asarray(problem.planner.planner_current(states[:, :2].T, 0.0)).T
-        states[:, 2:4] = ground - current
-        states[0], states[-1] = initial_state(sc), goal_state(sc)
-        controls = np.broadcast_to(default_controls(problem), (N, problem.nlp.nu))
-        return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), label + f", in {T:.3g} s"
+        return path_guess(problem, path, T), label + f", in {T:.3g} s"
     T = float(t[-1])
     tn = np.linspace(0.0, T, N + 1)
     states = np.column_stack([np.interp(tn, t, path[:, 0]), np.interp(tn, t, path[:, 1])])

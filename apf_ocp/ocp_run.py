@@ -74,25 +74,35 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
         why = blocked(sc, mission.island_margin) if sc.islands else None
         if why:
             status, message = "infeasible", f"{why} (solver: {best.return_status})"
-    if best.success and plan_is_model and roll.ended not in ENDINGS and arrived:
+    thesis_plan = best.success and knows == 1.0 and settings.discretization == "thesis"
+    if (best.success and plan_is_model and roll.ended not in ENDINGS and arrived) or thesis_plan:
+        # the plan is the trajectory: the model's own, or Listing B.6's recursion (thesis)
         t, states, controls = np.linspace(0.0, best.t_f, N + 1), best.states, best.controls
         control_t, ended = t, "plan"
         status, message = "converged", f"solver: {best.return_status}"
+        if thesis_plan and (roll.ended in ENDINGS or not arrived):
+            status = roll.ended if roll.ended in ENDINGS else "not_converged"
+            message = (f"solver: {best.return_status}; the thesis discretization's model is not the stream: its "
+                       "plan, re-simulated on the true plant, " + (roll.detail if roll.ended in ENDINGS else
+                       f"ends {check['position_error']:.3g} m from the goal (goal_tol {mission.goal_tol:g} m) "
+                       f"at {check['ground_speed_error']:.3g} m/s from mission.goal_velocity (speed_tol "
+                       f"{mission.speed_tol:g} m/s)"))
     else:
         # what happens in the true stream when the plan is played open loop: the propagated
         # OCP, a failed solve (its states need not satisfy the model), a thesis-discretized
         # plan, a plan that meets a bank or an island or misses the goal on the true plant
         t, states, controls, control_t = roll.t, roll.states, roll.controls, roll.t
         ended = roll.ended if roll.ended != "t_max" else "plan"
-        if roll.ended in ENDINGS:
+        if not best.success:
+            if roll.ended in ENDINGS:
+                message += f"; its controls played on the true plant: {roll.detail}"
+        elif roll.ended in ENDINGS:
             status, message = None, f"the plan, re-simulated on the true plant: {roll.detail}"
             if roll.ended == "collision" and problem.nodes < 4 * len(sc.islands) + 30:
                 message += " (more intervals, ocp.nodes, let the plan follow the shore)"
-        elif best.success and not arrived:  # not_converged, its reasons from the re-simulated run
-            prefix = ("the plan, re-simulated on the true plant, does not arrive"
-                      + (" (the thesis discretization's model is not the stream)"
-                         if settings.discretization == "thesis" else ""))
-        elif best.success:
+        elif not arrived:  # not_converged, its reasons from the re-simulated run
+            prefix = "the plan, re-simulated on the true plant, does not arrive"
+        else:
             status, message = "converged", f"solver: {best.return_status}"
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},

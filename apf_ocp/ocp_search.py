@@ -2,7 +2,7 @@
 order, and which optimum is kept (:func:`solve_problem`)."""
 from __future__ import annotations
 
-from .initial_guess import apf_guess, guesses, interpolate_solution, time_to_go_guess
+from .initial_guess import apf_guess, detour_guesses, guesses, interpolate_solution, time_to_go_guess
 from .ocp_problem import REFINE, OCPProblem, coarse_problem, relaxed_problem
 
 
@@ -44,7 +44,48 @@ def solve_problem(problem: OCPProblem, starts: int | None = None, w0=None, lam=N
         sol.extra["guess"] = "given"
         return sol, [sol]
     n = problem.settings.starts if starts is None else starts
-    return _search(problem, p, n, strategy(problem))
+    how = strategy(problem)
+    if how in ("line", "relaxed") and problem.relaxation is None and n > 1 and detour_guesses(problem):
+        return _island_search(problem, p, how)
+    return _search(problem, p, n, how)
+
+
+#: the island search refines at most this many of its best coarse (or relaxed) optima
+ISLAND_REFINE = 4
+#: two refined optima agree when their t_f differ by at most this (relative)
+ISLAND_AGREE = 1e-4
+
+
+def _island_search(problem: OCPProblem, p, how: str):
+    """(best, all Solutions) of the default search with islands on the way: a seed for each
+    way round them (:func:`~apf_ocp.initial_guess.detour_guesses`), the APF rollout and the
+    straight line are solved on the coarse grid ("line") or over the convexified control
+    set ("relaxed"); their optima, best first, are refined on the full grid (mapped back to
+    the vehicle's controls for "relaxed") until two refined optima agree to ISLAND_AGREE,
+    or ISLAND_REFINE are refined.  The best refined optimum is kept."""
+    sc = problem.scenario
+    seeds_of = relaxed_problem(problem) if how == "relaxed" else coarse_problem(problem)
+    prefix = "relaxed: " if how == "relaxed" else f"coarse N={seeds_of.nodes}: "
+    seeds = detour_guesses(seeds_of) + [("APF rollout", apf_guess(seeds_of))] + guesses(seeds_of, 1)
+    sols = _solve_guesses(seeds_of, p, seeds, prefix)
+    ranked = sorted((s for s in sols if s.success), key=lambda s: s.t_f) or sorted(sols, key=lambda s: s.max_violation)
+    refined = []
+    for s in ranked[:ISLAND_REFINE]:
+        if how == "relaxed":
+            controls = sc.vehicle.relaxation(sc.wind).to_controls(s.controls)
+            w0 = problem.nlp.pack(s.states, controls, s.t_f)
+        else:
+            w0 = problem.nlp.pack(*interpolate_solution(s, problem.nodes))
+        sol = problem.nlp.solve(p, w0, seeded=how == "relaxed")
+        sol.extra["guess"] = f"refined from {s.extra['guess']} (t_f {s.t_f:.4f})"
+        sol.extra["w0"] = w0  # the seed on the full grid (the generated C OCP starts from it)
+        refined.append(sol)
+        ok = [r for r in refined if r.success]
+        if len(ok) >= 2 and any(abs(r.t_f - q.t_f) <= ISLAND_AGREE * q.t_f for r in ok for q in ok if r is not q):
+            best = min(ok, key=lambda r: r.t_f)
+            if all(best.t_f <= r.t_f for r in ok):
+                break
+    return _best(refined), sols + refined
 
 
 def _search(problem: OCPProblem, p, n: int, how: str):

@@ -11,8 +11,6 @@ the absolute time t [s] from the start.
 """
 from __future__ import annotations
 
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -21,7 +19,7 @@ import numpy as np
 
 from .contact import BANK_TOL, first_contact, root_in_step
 from .domain import check_current, left_grids
-from .errors import ScenarioError, caused_by_interrupt
+from .errors import CtrlC, ScenarioError, caused_by_interrupt
 from .model import Model
 from .results import Compute, Result
 
@@ -133,7 +131,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     roll = Rollout(np.zeros(0), np.zeros(0), np.zeros(0), "t_max")
     ts, xs, us, cmd = [0.0], [np.asarray(x0, float)], [], []
     x, t = xs[0], 0.0
-    stop = _CtrlC()
+    stop = CtrlC()  # Ctrl-C only sets a flag that the loop reads between steps
     try:
         for k in range(MAX_STEPS):
             if t >= t_max - 1e-9:
@@ -210,25 +208,6 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
     roll.t, roll.states = np.array(ts), np.array(xs)
     roll.controls = np.array(us).reshape(len(us), model.nu)
     return roll
-
-
-class _CtrlC:
-    """While a run lasts, Ctrl-C (SIGINT) only sets a flag that the loop reads between
-    steps: CasADi's own signal checks could otherwise swallow the KeyboardInterrupt or
-    turn it into a SystemError mid-call.  Outside the main thread nothing changes."""
-
-    def __init__(self):
-        self.pressed, self._previous = False, None
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._press)
-
-    def _press(self, signum, frame):
-        self.pressed = True
-
-    def restore(self):
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
 
 
 def _contact_state(model, x, u, dt, t, substeps, contact):

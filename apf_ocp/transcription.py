@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .errors import CtrlC, interruptible
+
 SOLVER_DEFAULTS = {
     # honor_original_bounds: IPOPT relaxes bounds by 1e-8 internally; return values inside them
     "ipopt": {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
@@ -77,10 +79,8 @@ class MultipleShooting:
     ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
     ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
-    indices in ``free_terminal``; ``terminal_map(x_N, t_N)`` (an SX Function, default the
-    identity) maps the last state to what is pinned, so a velocity through the water can be
-    pinned as a ground velocity; ``terminal_path(x_N, p)`` adds inequalities g <= 0
-    on the last state.  Parameters p = [x_start, x_goal, extra..., t0]
+    indices in ``free_terminal``, of ``terminal_map(x_N, t_N)`` when given (a ground velocity);
+    ``terminal_path(x_N, p)`` adds inequalities g <= 0 on the last state.  Parameters p = [x_start, x_goal, extra..., t0]
     (t0 [s] the absolute time of the first node; 0 unless the fields change in time).
     """
 
@@ -330,8 +330,8 @@ class MultipleShooting:
             if kind != "cold":
                 opts["ipopt"].update(IPOPT_WARM if kind == "warm" else IPOPT_SEEDED)
                 opts["ipopt"].update(self.warm_ipopt if kind == "warm" else {})  # a caller's own, last
-            self._solvers[kind] = ca.nlpsol(f"ocp_{kind}" if kind != "cold" else "ocp", self.solver_name,
-                                            self.nlp, opts)
+            self._solvers[kind] = interruptible(ca.nlpsol, f"ocp_{kind}" if kind != "cold" else "ocp",
+                                                self.solver_name, self.nlp, opts)  # seconds at 1000 nodes
             self.solver_build_s += time.perf_counter() - tic
         return self._solvers[kind]
 
@@ -358,12 +358,10 @@ class MultipleShooting:
         optimum of a nearby problem.  The solve time excludes building the solver."""
         solver = self.solver_for("warm" if warm else "seeded" if seeded else "cold")
         args = dict(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
-        if lam_w0 is not None:
-            args["lam_x0"] = lam_w0
-        if lam_g0 is not None:
-            args["lam_g0"] = lam_g0
+        args.update({k: v for k, v in (("lam_x0", lam_w0), ("lam_g0", lam_g0)) if v is not None})
         tic = time.perf_counter()
-        out = solver(**args)
+        with CtrlC(stop=True):  # Ctrl-C stops the solver, whose return status hides it: raised here
+            out = solver(**args)
         solve_s = time.perf_counter() - tic
         return self.solution(out, solver.stats(), solve_s)
 

@@ -142,7 +142,10 @@ def test_listing_b6_is_exact_for_the_parabolic_stream():
 
 def test_thesis_discretization_follows_listing_b6():
     res = apf_ocp.solve(SAIL, "ocp", overrides=["ocp.discretization=thesis"])
-    assert res.status == "converged"
+    # the plan is the recursion's, which is not the stream: judged on the true plant, it misses
+    check = res.extra["open_loop_check"]
+    assert check["position_error"] > 1.0  # goal_tol
+    assert res.status == "not_converged" and "thesis discretization" in res.message
     assert res.t_f <= 16.75
     theta_deg = np.asarray(res.controls["sail_angle_deg"])
     Dy = np.asarray(res.controls["drag_y"])

@@ -86,6 +86,23 @@ def test_the_characteristic_path_is_a_feasible_near_optimal_crossing():
     assert ocp.t_f - 1e-3 <= t[-1] <= 1.002 * ocp.t_f  # a real path: not faster than the optimum
 
 
+def test_the_characteristic_path_goes_round_an_island_in_about_t_of_a():
+    """problems/examples/island.toml: an island on the straight line from A to B.  The
+    path follows the field's descent round it to the goal (issue 22: it once stuck by the
+    shore, ran 10 T(A) and then went straight through the island)."""
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "island.toml")
+    ttg = time_to_go(sc, resolution=2.0)
+    t, path = ttg.characteristic_path(sc.start)
+    np.testing.assert_allclose(path[-1], sc.goal)
+    assert np.all(np.diff(t) > 0)
+    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(path, axis=0).T))]
+    s = np.linspace(0.0, arc[-1], int(arc[-1] / 0.02) + 1)  # every 2 cm along the path
+    dense = np.column_stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])])
+    assert sc.islands[0].level(dense).min() > 1.0
+    T_A = ttg(*sc.start)
+    assert abs(t[-1] - T_A) <= 0.03 * T_A  # measured 28.38 s against T(A) = 28.34 s at 1.2 m
+
+
 def test_the_interpolant_goes_through_the_grid_values_with_a_gradient():
     ttg = time_to_go(boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0)), resolution=1.0)
     j, i = 7, 9

@@ -26,8 +26,8 @@ from ..guidance.continuous import ContinuousGuidance
 from ..guidance.hybrid import HybridGuidance
 from ..guidance.rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 from ..model import RK4_SUBSTEPS, compile_model
-from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, strategy
-from ..initial_guess import guesses
+from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, solve_problem, strategy
+from ..initial_guess import detour_guesses, guesses
 from ..simulate import LIMIT_TOL, MAX_STEPS, initial_state
 from ..contact import BANK_TOL
 
@@ -191,7 +191,12 @@ def _ocp(scenario, plant, out, solver, qpsol):
 def default_guess(problem) -> tuple[str, np.ndarray]:
     """The start the generated OCP solves from (baked into the C): the convexified
     OCP's optimum mapped back (vehicles with a control relaxation, as Python's
-    default solve), else the default straight-line guess."""
+    default solve), else the default straight-line guess.  With islands on the way, the
+    seed of the optimum that Python's default search keeps (so C reaches the same one)."""
+    if problem.scenario.islands and detour_guesses(problem):
+        best, _ = solve_problem(problem)
+        if "w0" in best.extra:
+            return f"{best.extra['guess']}, the optimum of the default search (t_f {best.t_f:.4f})", best.extra["w0"]
     if strategy(problem) == "relaxed":
         w0, best, _ = relaxed_seed(problem, problem.settings.starts)
         return f"from the relaxed optimum (t_f {best.t_f:.4f})", w0
