@@ -138,7 +138,7 @@ def cmd_bench(args) -> int:
         write_text_atomic(args.json, json.dumps(clean_run(run), indent=1, default=str) + "\n")
     print(os.path.join(args.out, "report.md"))
     if run.get("interrupted"):
-        return EXIT_INTERRUPTED
+        return interrupted()
     b = run.get("baseline", {})
     if b.get("slower") or b.get("changed"):
         log(f"against {args.baseline}: {b['slower']} record(s) slower beyond the noise threshold, "
@@ -162,7 +162,7 @@ def cmd_sweep(args) -> int:
             log(f"  {method}: " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
     print(os.path.join(args.out, "results.jsonl"))
     if s.get("interrupted"):
-        return EXIT_INTERRUPTED
+        return interrupted()
     return EXIT_OK if s["recorded"] == s["cases"] else EXIT_NOT_CONVERGED
 
 
@@ -206,17 +206,27 @@ def cmd_codegen(args) -> int:
 
 
 def interrupted() -> int:
-    """Ctrl-C: say so, exit 130.  When an NLP build was abandoned mid-way (it runs on in
-    a thread, ``errors.interruptible``) the process ends here, at once: the interpreter's
-    own exit would destroy CasADi's objects under it and abort."""
+    """Ctrl-C: say so; exit 130."""
     print("interrupted", file=sys.stderr, flush=True)
-    if still_building():
-        sys.stdout.flush()
-        os._exit(EXIT_INTERRUPTED)
     return EXIT_INTERRUPTED
 
 
 def main(argv=None) -> int:
+    """The command line; ``argv`` None: the process's own arguments, and the process ends
+    with it.  Interrupted, such a process ends at once (``os._exit``), once its files are
+    closed: the interpreter's teardown of a large NLP's CasADi graphs takes a second or
+    more, and would abort under an NLP build still running in a thread
+    (``errors.interruptible``)."""
+    code = run(argv)
+    if code == EXIT_INTERRUPTED and (argv is None or still_building()):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def run(argv=None) -> int:
+    """The command named in ``argv``; its exit code."""
     try:
         args = _parser().parse_args(argv)
         commands = {"solve": cmd_solve, "plot": cmd_plot, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen,

@@ -59,15 +59,16 @@ def comparison_table(results) -> str:
 def draw(scenario, results, args, title) -> None:
     """--plot, --histories and --animate, from the same Results."""
     from .plots import plot_overview, plot_time_histories, plot_trajectories
+    from .results import atomic_file  # each figure complete or absent, Ctrl-C or not
     if getattr(args, "out", None):  # apf-ocp plot: one figure, with the histories beside it when asked
-        if args.histories:
-            plot_overview(scenario, results, args.out, title=title)
-        else:
-            plot_trajectories(scenario, results, args.out, title=title)
+        with atomic_file(args.out) as tmp:
+            (plot_overview if args.histories else plot_trajectories)(scenario, results, tmp, title=title)
     if getattr(args, "plot", None):
-        plot_trajectories(scenario, results, args.plot, title=title)
+        with atomic_file(args.plot) as tmp:
+            plot_trajectories(scenario, results, tmp, title=title)
     if isinstance(getattr(args, "histories", None), str):
-        plot_time_histories(results, args.histories, title=title, scenario=scenario)
+        with atomic_file(args.histories) as tmp:
+            plot_time_histories(results, tmp, title=title, scenario=scenario)
     if getattr(args, "animate", None):
         from .animate import animate
         out = animate(scenario, results, args.animate, title=title)

@@ -2,6 +2,7 @@
 on stderr and the closed loop's progress lines."""
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import tempfile
@@ -78,12 +79,24 @@ def duration(seconds: float) -> str:
     return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
 
 
+class _Log(logging.Handler):
+    """The package's log lines (``logging.getLogger("apf_ocp")``, e.g. a long OCP build) on stderr."""
+    def emit(self, record):
+        log(record.getMessage())
+
+
 def progress(quiet, clock=time.monotonic, interval=1.0):
     """The closed loop's progress callback ``(t, t_max)``: at most one line per
     ``interval`` seconds of wall time, with an ETA from the elapsed wall time and
-    t / t_max (an upper bound: a run usually ends before t_max)."""
+    t / t_max (an upper bound: a run usually ends before t_max).  Unless ``quiet``,
+    the package's INFO log lines are shown too."""
+    package = logging.getLogger("apf_ocp")
+    for handler in [h for h in package.handlers if isinstance(h, _Log)]:
+        package.removeHandler(handler)
     if quiet:
         return None
+    package.addHandler(_Log())
+    package.setLevel(logging.INFO)
     state = {}
 
     def show(t, t_max):

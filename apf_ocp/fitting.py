@@ -39,12 +39,15 @@ class FitResult:
     build_s: float
     solve_s: float
     free_y: bool
-    status: str = ""
+    status: str = ""         # IPOPT's return status
+    stop: str = ""           # the stopping rule that fired: kkt, stall or iteration_cap (STOPS)
+    best_iteration: int = 0  # the iteration whose iterate is returned (0: the start)
 
     def to_dict(self):
         return {"obstacles": [list(map(float, o)) for o in self.obstacles], "cost": self.cost,
                 "initial_cost": self.initial_cost, "success": self.success, "iterations": self.iterations,
-                "build_s": self.build_s, "solve_s": self.solve_s, "free_y": self.free_y, "status": self.status}
+                "build_s": self.build_s, "solve_s": self.solve_s, "free_y": self.free_y, "status": self.status,
+                "stop": self.stop, "best_iteration": self.best_iteration}
 
 
 def _law(scenario, model, x, params, n, mu):
@@ -90,15 +93,42 @@ def rollout_function(scenario, n: int, steps: int, mu: float = 0.2) -> ca.Functi
     return ca.Function("apf_rollout", [x0, pm], [ca.horzcat(x0, X)], ["x0", "p"], ["X"])
 
 
-def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False,
-                         mu: float = 0.2, radius0: float = 10.0, x_init: float | None = None,
-                         steps: int | None = None, max_iter: int = 150,
-                         hessian: str = "limited-memory") -> FitResult:
-    """Place ``n`` pseudo-obstacles so the scenario's APF path matches the reference
-    path (x(y), e.g. the OCP's).  Obstacles start evenly spread in y over the
-    stream, at ``x_init`` (default: midway between start and goal), radius
-    ``radius0``; radii are kept in [1, 50] m and the path outside every obstacle."""
-    tic = time.perf_counter()
+#: the fit's stopping rule (see :func:`fit_pseudo_obstacles`): IPOPT's KKT tolerance on the
+#: NLP whose cost is scaled to 1 at the start, and the stall rule: the best feasible cost has
+#: fallen by less than STALL_RTOL (relative) over the last STALL_ITERATIONS iterations
+KKT_TOL = 1e-6
+STALL_RTOL = 1e-4
+STALL_ITERATIONS = 30
+#: a feasible iterate: every path step outside every obstacle, d >= 1.05, to this slack
+FEASIBLE_TOL = 1e-6
+#: what each stopping rule is called in FitResult.stop
+STOPS = {"Solve_Succeeded": "kkt", "Solved_To_Acceptable_Level": "kkt_acceptable", "User_Requested_Stop": "stall",
+         "Maximum_Iterations_Exceeded": "iteration_cap"}
+
+
+@dataclass
+class FitNLP:
+    """The fit as an NLP in z (per obstacle: radius [m], x [m], and y [m] when free):
+    ``cost`` the matching cost [m^2], ``g`` >= 0 the path outside every obstacle."""
+    z: object
+    cost: object
+    g: object
+    z0: np.ndarray
+    lbz: np.ndarray
+    ubz: np.ndarray
+    ys: np.ndarray           # the fixed y of each obstacle (the start's y when free) [m]
+    free_y: bool
+
+    def obstacles(self, z) -> list:
+        z, n = np.asarray(z, float).ravel(), len(self.ys)
+        if self.free_y:
+            return [(z[3 * i], z[3 * i + 1], z[3 * i + 2]) for i in range(n)]
+        return [(z[2 * i], z[2 * i + 1], self.ys[i]) for i in range(n)]
+
+
+def fit_nlp(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False, mu: float = 0.2,
+            radius0: float = 10.0, x_init: float | None = None, steps: int | None = None) -> FitNLP:
+    """The matching cost, constraints, bounds and start of :func:`fit_pseudo_obstacles`."""
     ry = np.asarray(reference_y, float)
     rx = np.asarray(reference_x, float)
     order = np.argsort(ry)
@@ -111,7 +141,6 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     roll = rollout_function(scenario, n, steps, mu)
     ys = np.linspace(scenario.start[1], h, n) if n > 1 else np.array([0.5 * (scenario.start[1] + h)])
     xi = 0.5 * (scenario.start[0] + scenario.goal[0]) if x_init is None else x_init
-    p0 = np.ravel([[radius0, xi, y] for y in ys])
     z = ca.MX.sym("z", 2 * n if not free_y else 3 * n)
     parts = []
     for i in range(n):
@@ -127,32 +156,104 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     err = xs - x_ref(ca.fmin(ca.fmax(yk, ry[0]), ry[-1]).T).T
     cost = ca.sum2(w * err ** 2) + 10.0 * ca.sum2(bump * (xs - scenario.goal[0]) ** 2)
     g = []
-    for i in range(n):  # the path stays outside each ellipse (d >= 1.05) while before the bank
-        c = ca.vertcat(params[3 * i + 1], params[3 * i + 2])
-        d = ((xs - c[0]) ** 2 + (yk - c[1]) ** 2) / params[3 * i] ** 2
+    for i in range(n):  # the path stays outside each ellipse (d >= 1.05) at every step
+        d = ((xs - params[3 * i + 1]) ** 2 + (yk - params[3 * i + 2]) ** 2) / params[3 * i] ** 2
         g.append((d - 1.05).T)
-    lbz, ubz = [], []
-    for i in range(n):
-        lbz += [1.0, -1e3] + ([-0.25 * h] if free_y else [])
-        ubz += [50.0, 1e3] + ([1.25 * h] if free_y else [])
-    z0 = np.ravel([[p0[3 * i], p0[3 * i + 1]] + ([p0[3 * i + 2]] if free_y else []) for i in range(n)])
-    nlp = {"x": z, "f": cost, "g": ca.vertcat(*g)}
-    solver = ca.nlpsol("fit", "ipopt", nlp, {"print_time": False, "ipopt": {
-        "print_level": 0, "sb": "yes", "hessian_approximation": hessian, "max_iter": max_iter,
-        "tol": 1e-4, "acceptable_tol": 1e-2, "acceptable_iter": 10}})
-    f0 = float(ca.Function("f", [z], [cost])(z0))
+    per = [radius0, xi] if not free_y else [radius0, xi, 0.0]
+    z0 = np.ravel([per[:2] + ([y] if free_y else []) for y in ys])
+    lbz = np.ravel([[1.0, -1e3] + ([-0.25 * h] if free_y else []) for _ in ys])
+    ubz = np.ravel([[50.0, 1e3] + ([1.25 * h] if free_y else []) for _ in ys])
+    return FitNLP(z, cost, ca.vertcat(*g), z0, lbz, ubz, ys, free_y)
+
+
+def feasible_start(nlp: FitNLP, shrink: float = 0.8, tries: int = 40) -> np.ndarray:
+    """The start with each obstacle that the path enters shrunk (radius times ``shrink``,
+    at least 1 m) until the path clears every obstacle: the fit starts feasible, so
+    its start cost is that of a valid fit."""
+    clearance = ca.Function("clearance", [nlp.z], [nlp.g])
+    m, n = (3 if nlp.free_y else 2), len(nlp.ys)
+    z = nlp.z0.copy()
+    for _ in range(tries):
+        g = np.asarray(clearance(z)).reshape(n, -1)
+        inside = g.min(axis=1) < 0
+        if not inside.any():
+            break
+        z[0::m][inside] = np.maximum(1.0, z[0::m][inside] * shrink)
+    return z
+
+
+class _Recorder(ca.Callback):
+    """IPOPT's iteration callback: keeps the best feasible iterate by the true cost and
+    asks IPOPT to stop (User_Requested_Stop) when the stall rule holds."""
+
+    def __init__(self, nlp: FitNLP):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nlp.z.numel(), nlp.g.numel()
+        self.best_f, self.best_z, self.best_it, self.history = math.inf, None, -1, []
+        self.construct("fit_recorder", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng}.get(ca.nlpsol_out(i))
+        return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        f, g = float(arg[1]), np.asarray(arg[2]).ravel()
+        if np.isfinite(f) and g.min() >= -FEASIBLE_TOL and f < self.best_f:
+            self.best_f, self.best_z, self.best_it = f, np.asarray(arg[0]).ravel().copy(), len(self.history)
+        self.history.append(self.best_f)
+        k = len(self.history) - 1
+        stalled = k >= STALL_ITERATIONS and self.history[k - STALL_ITERATIONS] - self.best_f <= STALL_RTOL * abs(
+            self.history[k - STALL_ITERATIONS])
+        return [1 if stalled and math.isfinite(self.best_f) else 0]
+
+
+def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False,
+                         mu: float = 0.2, radius0: float = 10.0, x_init: float | None = None,
+                         steps: int | None = None, max_iter: int = 300,
+                         hessian: str = "limited-memory") -> FitResult:
+    """Place ``n`` pseudo-obstacles so the scenario's APF path matches the reference
+    path (x(y), e.g. the OCP's).  Obstacles start evenly spread in y over the
+    stream, at ``x_init`` (default: midway between start and goal), radius
+    ``radius0`` (shrunk where the path would enter them, :func:`feasible_start`);
+    radii are kept in [1, 50] m and the path outside every obstacle.
+
+    IPOPT minimises the cost divided by its start value.  The fit returned is the best
+    feasible iterate by the true cost, so never worse than the start.  It stops on the
+    first of: IPOPT's KKT tolerance ``KKT_TOL`` (``stop = "kkt"``), the stall rule
+    (``"stall"``), ``max_iter`` (``"iteration_cap"``)."""
+    tic = time.perf_counter()
+    nlp = fit_nlp(scenario, reference_x, reference_y, n, free_y, mu, radius0, x_init, steps)
+    z0 = feasible_start(nlp)
+    f0 = float(ca.Function("f", [nlp.z], [nlp.cost])(z0))
+    scale = 1.0 / max(f0, 1e-12)
+    recorder = _Recorder(nlp)
+    solver = ca.nlpsol("fit", "ipopt", {"x": nlp.z, "f": nlp.cost * scale, "g": nlp.g}, {
+        "print_time": False, "iteration_callback": recorder, "ipopt": {
+            "print_level": 0, "sb": "yes", "hessian_approximation": hessian, "max_iter": max_iter,
+            "tol": KKT_TOL, "acceptable_iter": 0}})
     build_s = time.perf_counter() - tic
     tic = time.perf_counter()
-    out = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=0.0, ubg=np.inf)
+    solver(x0=z0, lbx=nlp.lbz, ubx=nlp.ubz, lbg=0.0, ubg=np.inf)
     solve_s = time.perf_counter() - tic
     stats = solver.stats()
-    zs = np.asarray(out["x"]).ravel()
-    obstacles = [(zs[3 * i], zs[3 * i + 1], zs[3 * i + 2]) if free_y else (zs[2 * i], zs[2 * i + 1], ys[i])
-                 for i in range(n)]
     status = str(stats.get("return_status", ""))
-    ok = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
-    return FitResult(obstacles, float(out["f"]), f0, ok, int(stats["iter_count"]), build_s, solve_s, free_y,
-                     status)
+    stop = STOPS.get(status, status)
+    best = recorder.best_z if recorder.best_z is not None else z0
+    cost = recorder.best_f / scale if recorder.best_z is not None else f0
+    return FitResult(nlp.obstacles(best), float(cost), f0, stop in ("kkt", "kkt_acceptable", "stall"),
+                     int(stats["iter_count"]), build_s, solve_s, free_y, status, stop, recorder.best_it)
 
 
 def _nominal_time(scenario) -> float:

@@ -3,6 +3,7 @@ relaxed and coarse NLPs that seed it (:func:`build_ocp`).  :mod:`apf_ocp.ocp` is
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass, replace
@@ -22,6 +23,8 @@ from .transcription import MultipleShooting
 CHECK_SUBSTEPS = 50
 #: holds per interval when the propagated OCP plays its plan on the plant (7 x 8 RK4 substeps)
 PROPAGATE_SPLIT = 7
+#: from this many nodes an OCP takes over ~2 s to build (motorboat: 3.3 s at 500), and build_ocp logs a line
+BUILD_NOTICE_NODES = 300
 
 
 @dataclass
@@ -65,6 +68,8 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
     (:meth:`~apf_ocp.vehicles.Vehicle.relaxation`) instead.
     """
     settings = replace(scenario.ocp, **overrides) if overrides else scenario.ocp
+    if settings.nodes >= BUILD_NOTICE_NODES:  # seconds to a minute: say so (the CLI shows this log on stderr)
+        logging.getLogger("apf_ocp").info(f"  ... building the {'relaxed ' * relaxed}OCP: {settings.nodes} nodes")
     symbolic = symbolic or settings.transcription
     tic = time.perf_counter()
     model = compile_model(scenario)

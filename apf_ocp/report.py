@@ -14,10 +14,25 @@ from functools import cached_property
 
 from .markdown import (count_words, fill_note, fmt, knowledge_text, matrix_text, md_section, md_table,
                        method_table, ms, num)
-from .plots import plot_panels, plot_time_histories, plot_trajectories
+from . import plots
 from .resources import thesis_tables
-from .results import write_text_atomic
+from .results import atomic_file, write_text_atomic
 from .studies import chapter3, chapter4
+
+
+def _atomic(plot, at: int):
+    """``plot`` (a :mod:`apf_ocp.plots` function) with its figure file, positional
+    argument ``at``, written through ``atomic_file``: Ctrl-C leaves no half a figure."""
+    def draw(*args, **kwargs):
+        args = list(args)
+        with atomic_file(args[at]) as tmp:
+            args[at] = tmp
+            return plot(*args, **kwargs)
+    return draw
+
+
+plot_panels, plot_trajectories = _atomic(plots.plot_panels, 2), _atomic(plots.plot_trajectories, 2)
+plot_time_histories = _atomic(plots.plot_time_histories, 1)
 
 
 @dataclass

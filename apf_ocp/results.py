@@ -5,6 +5,7 @@ time is a :class:`Result`.  Its JSON is the contract of DESIGN.md.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -169,22 +170,41 @@ def check_result_dict(cls, d, source: str = "<json>") -> None:
             raise ScenarioError(f"expected a number, got {_json_kind(value)}", f"compute.{key}", source)
 
 
-def write_text_atomic(path, text: str) -> None:
+@contextlib.contextmanager
+def atomic_file(path):
+    """Yield a temporary name beside ``path`` (same folder, same suffix, so a figure's
+    format follows it) for the caller to write; it becomes ``path`` (``os.replace``)
+    only when the block ends normally, and is removed otherwise (an error, Ctrl-C): a
+    file is never half-written."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
+    folder, name = os.path.split(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".part")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=f".part{os.path.splitext(name)[1]}")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        yield tmp
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a result is a file like any other
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def write_text_atomic(path, text: str) -> None:
+    """``text`` to ``path`` through :func:`atomic_file`."""
+    with atomic_file(path) as tmp, open(tmp, "w") as fh:
+        fh.write(text)
+
+
+def finished(result: Result) -> Result:
+    """``result``, unless Ctrl-C stopped its run: then KeyboardInterrupt.  An interrupted
+    run is never a result: only ``apf-ocp solve`` keeps one (the trajectory so far, its
+    status ``interrupted``, exit 130); a study, a sweep or a benchmark stops."""
+    if result.status == "interrupted":
+        raise KeyboardInterrupt(result.message)
+    return result
 
 
 def _clean(obj: Any):

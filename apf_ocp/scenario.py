@@ -21,7 +21,7 @@ from .checks import number, string, vector2
 from .errors import ScenarioError
 from .gridded import grid_fields
 from .time_to_go import cached_time_to_go
-from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings
+from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
 from .islands import Island, check_outside
 from .vehicles import KinematicSailboat, Sailboat, Vehicle
 
@@ -38,8 +38,8 @@ class Scenario:
     ``goal`` positions [m]; ``width`` [m] the stream width (banks at y = 0 and
     y = width; ``None`` for no banks, taken from a :class:`ParabolicStream` when
     not given); ``obstacles`` guidance-only repulsive potentials; ``islands``
-    solid :class:`~apf_ocp.islands.Island` obstacles of the world; ``apf`` and
-    ``mission`` settings.
+    solid :class:`~apf_ocp.islands.Island` obstacles of the world; ``apf``,
+    ``mission``, ``ocp``, ``continuous``, ``hybrid`` and ``time_to_go`` settings.
     """
     name: str
     current: Any
@@ -56,6 +56,7 @@ class Scenario:
     hybrid: HybridSettings | None = None
     width: float | None = None
     planner_current: Any = None
+    time_to_go: TimeToGoSettings | None = None
     source: str = "<python>"
 
     def __post_init__(self):
@@ -100,6 +101,9 @@ class Scenario:
             set_(self, "ocp", self.ocp if self.ocp is not None else OCPSettings())
             set_(self, "continuous", self.continuous if self.continuous is not None else ContinuousSettings())
             set_(self, "hybrid", self.hybrid if self.hybrid is not None else HybridSettings())
+            set_(self, "time_to_go", self.time_to_go if self.time_to_go is not None else TimeToGoSettings())
+            if not isinstance(self.time_to_go, TimeToGoSettings):
+                raise ScenarioError("must be apf_ocp.TimeToGoSettings", "time_to_go")
             if not isinstance(self.hybrid, HybridSettings):
                 raise ScenarioError("must be apf_ocp.HybridSettings", "hybrid")
             if not isinstance(self.continuous, ContinuousSettings):

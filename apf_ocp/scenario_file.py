@@ -29,14 +29,15 @@ from .scenario import Scenario
 from .stream_file import (PLANNER_KEYS, PROFILE_KEYS, PROFILES, SANDBAR_KEYS, STREAM_KEYS, WIND_KEYS,  # noqa: F401
                           read_current, read_planner, read_wind, start_of)
 from .toml_table import Table, required, union
-from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, toml_keys
+from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings, toml_keys
 from .vehicles import VEHICLE_TYPES, Vehicle
 
 
 # ---------------------------------------------------------------- the keys of each table
 
 #: the settings tables, each read straight into its dataclass
-SECTIONS = {"apf": APFSettings, "ocp": OCPSettings, "continuous": ContinuousSettings, "hybrid": HybridSettings}
+SECTIONS = {"apf": APFSettings, "ocp": OCPSettings, "continuous": ContinuousSettings, "hybrid": HybridSettings,
+            "time_to_go": TimeToGoSettings}
 #: obstacle keys that are not the potential's field name (TOML key -> field)
 OBSTACLE_FIELD_NAMES = {"lambda": "lam"}
 #: an ellipse obstacle's Q is the APF's ``apf.Q``, not a key of its own
@@ -175,7 +176,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         return Scenario(name=name, current=current, vehicle=vehicle, start=start, goal=goal, wind=wind,
                         obstacles=obstacles, islands=islands, apf=apf, mission=mission, ocp=_read_settings(top, "ocp"),
                         continuous=_read_settings(top, "continuous"), hybrid=_read_settings(top, "hybrid"),
-                        width=width, planner_current=planner, source=source)
+                        width=width, planner_current=planner, time_to_go=_read_settings(top, "time_to_go"),
+                        source=source)
     except ScenarioError as err:
         raise err.located(source) from None
 

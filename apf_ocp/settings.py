@@ -38,6 +38,9 @@ QPSOLS = ("qrqp", "daqp", "osqp")
 MAX_RH_NODES = 2000
 #: the most RK4 steps in the OCP's NLP (ocp.nodes * ocp.substeps): 5000 build in about 10 s
 MAX_OCP_STEPS = 20000
+#: the most OCP intervals (ocp.nodes): at 2000 the sailboat's and the island OCP's NLPs take 27 s each
+#: to build here (2 cores; a solve builds up to two), the motorboat's 4 s
+MAX_OCP_NODES = 2000
 
 
 def toml_keys(cls) -> tuple:
@@ -221,7 +224,7 @@ class OCPSettings:
     def __post_init__(self):
         _store(self, transcription=choice(self.transcription, "ocp.transcription", ("SX", "MX")))
         _store(self,
-               nodes=integer(self.nodes, "ocp.nodes", lo=2, hi=5000),
+               nodes=integer(self.nodes, "ocp.nodes", lo=2),
                solver=choice(self.solver, "ocp.solver", OCP_SOLVERS),
                discretization=choice(self.discretization, "ocp.discretization", DISCRETIZATIONS),
                substeps=integer(self.substeps, "ocp.substeps", lo=1, hi=100),
@@ -234,6 +237,10 @@ class OCPSettings:
                max_iter=integer(self.max_iter, "ocp.max_iter", lo=1, hi=100000),
                tol=number(self.tol, "ocp.tol", positive=True, hi=1.0),
                free_final_x=boolean(self.free_final_x, "ocp.free_final_x"))
+        if self.nodes > MAX_OCP_NODES:  # each interval adds to every NLP the solve builds: minutes, no result
+            raise ScenarioError(f"{self.nodes} intervals is more than the limit of {MAX_OCP_NODES} OCP nodes (at "
+                                f"{MAX_OCP_NODES} a build takes up to a minute); use ocp.substeps for a finer "
+                                "integration", "ocp.nodes")
         steps = self.nodes * self.substeps
         if steps > MAX_OCP_STEPS:  # the NLP's graph would take minutes and gigabytes to build
             raise ScenarioError(f"ocp.nodes * ocp.substeps = {self.nodes} * {self.substeps} = {steps} RK4 steps "
@@ -363,3 +370,25 @@ class HybridSettings:
     @property
     def applied(self) -> int:
         return int(round(self.step / self.dt))
+
+
+@dataclass(frozen=True)
+class TimeToGoSettings:
+    """The time-to-go field's grid (all keys of ``[time_to_go]``; docs/time_to_go.md).
+
+    ``resolution`` [m] is the cell size; 0 (the default) chooses it: the longer side of
+    the field's box over 200, made finer where the water is narrow, so that the narrowest
+    gap (between the banks, between an island and a bank or another island) spans at least
+    ``cells_across`` cells.  ``max_cells`` caps the grid's nodes (the HJB solve takes
+    about 0.2 ms a node): a ``resolution`` that needs more is bad input, and a chosen
+    one is coarsened to the cap, with a warning.
+    """
+    resolution: float = 0.0
+    cells_across: int = 10
+    max_cells: int = 250_000
+
+    def __post_init__(self):
+        _store(self,
+               resolution=number(self.resolution, "time_to_go.resolution", nonnegative=True),
+               cells_across=integer(self.cells_across, "time_to_go.cells_across", lo=1, hi=1000),
+               max_cells=integer(self.max_cells, "time_to_go.max_cells", lo=16, hi=100_000_000))

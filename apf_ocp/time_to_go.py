@@ -30,14 +30,11 @@ from .fields import ScaledField
 from .gridded import grid_fields
 from .hjb import UNREACHABLE, ZermeloGrid, interpolate, solve_zermelo
 from .splines import spline_function
+from .time_to_go_grid import default_bounds, grid_spacing
 from .vehicles import HeadingBoat, Motorboat, Sailboat
 
-#: cells along the longer side of the default grid
-DEFAULT_CELLS = 200
 #: headings tried per step of the characteristic path
 PATH_HEADINGS = 360
-#: the default box in open water reaches this fraction of the start-goal distance beyond them
-MARGIN = 0.5
 
 
 @dataclass(eq=False)
@@ -177,18 +174,6 @@ class TimeToGo:
         return fig
 
 
-def default_bounds(scenario) -> tuple:
-    """(x0, x1, y0, y1) [m]: between the banks (a river), or a box about the start and the
-    goal, MARGIN of their distance beyond each (open water)."""
-    (ax_, ay), (bx, by) = scenario.start, scenario.goal
-    distance = math.hypot(bx - ax_, by - ay)
-    m = MARGIN * distance
-    if scenario.width is not None:
-        m = max(m, 0.5 * scenario.width)
-        return min(ax_, bx) - m, max(ax_, bx) + m, 0.0, scenario.width
-    return min(ax_, bx) - m, max(ax_, bx) + m, min(ay, by) - m, max(ay, by) + m
-
-
 def sustained_speed(scenario):
     """(V, V(heading) or None): the speed through the water [m/s] the field assumes.
 
@@ -250,7 +235,7 @@ def obstacle_cost(scenario, X, Y) -> np.ndarray | None:
 def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7,
                knowledge_scale: float = 1.0, speed: float | None = None) -> TimeToGo:
     """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
-    (default: DEFAULT_CELLS cells along the longer side) over ``bounds`` (x0, x1, y0, y1)
+    (default: ``time_to_go.resolution``, or chosen by :func:`grid_spacing`) over ``bounds`` (x0, x1, y0, y1)
     [m] (default: :func:`default_bounds`), in the current the guidance believes
     (``knowledge_scale`` of the planner's field), with the scenario's guidance obstacles
     as a running cost (:func:`obstacle_cost`) and its islands blocked.  ``speed``
@@ -269,9 +254,7 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
                                 f"{g.label}: {g.describe_extent()}", "bounds")
     if not (x1 > x0 and y1 > y0):
         raise ScenarioError(f"bounds must be (x0, x1, y0, y1) with x1 > x0 and y1 > y0, got {bounds}", "bounds")
-    h = max(x1 - x0, y1 - y0) / DEFAULT_CELLS if resolution is None else float(resolution)
-    if not (h > 0 and math.isfinite(h)):
-        raise ScenarioError(f"resolution must be a positive number of metres, got {resolution!r}", "resolution")
+    h = grid_spacing(scenario, (x0, x1, y0, y1), resolution)
     xs = np.linspace(x0, x1, int(round((x1 - x0) / h)) + 1)
     ys = np.linspace(y0, y1, int(round((y1 - y0) / h)) + 1)
     if len(xs) < 4 or len(ys) < 4:

@@ -100,9 +100,21 @@ def test_a_hybrid_horizon_that_cannot_finish_is_rejected_with_the_limit():
 
 def test_an_ocp_too_large_to_build_is_rejected_with_the_limit():
     with pytest.raises(ScenarioError) as info:
-        apf_ocp.OCPSettings(nodes=5000, substeps=100)
+        apf_ocp.OCPSettings(nodes=1000, substeps=100)
     assert info.value.key == "ocp.substeps" and "limit of 20000" in info.value.problem
-    assert apf_ocp.OCPSettings(nodes=5000, substeps=4).nodes == 5000
+    assert apf_ocp.OCPSettings(nodes=2000, substeps=10).nodes == 2000  # at both limits: fine
+
+
+@pytest.mark.parametrize("nodes", [2001, 5000])
+def test_an_ocp_with_more_nodes_than_the_limit_is_bad_input_naming_it(nodes):
+    """ocp.nodes = 5000 once built for minutes without a word (issue 22): beyond 2000
+    nodes it is bad input with the limit named, from Python and from the command line."""
+    with pytest.raises(ScenarioError) as info:
+        apf_ocp.OCPSettings(nodes=nodes)
+    assert info.value.key == "ocp.nodes" and "limit of 2000" in info.value.problem
+    proc = run_cli("solve", MOTOR, "--method", "ocp", "--set", f"ocp.nodes={nodes}")
+    assert proc.returncode == 2 and "ocp.nodes" in proc.stderr and "2000" in proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_progress_prints_at_most_once_a_second_with_an_eta(capsys):

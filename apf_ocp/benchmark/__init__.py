@@ -17,6 +17,7 @@ from .measure import measure as measure_record, primary_time, record_mode
 from .output import SCHEMA_VERSION, environment, report, write_results
 from .plots import draw_all
 from .spec import BenchSpec, load_spec
+from ..results import write_text_atomic
 
 __all__ = ["run_spec", "load_spec", "BenchSpec", "default_spec_path", "EXIT_SLOWER"]
 
@@ -87,8 +88,12 @@ def run_spec(spec: BenchSpec, out_dir, quick: bool = False, baseline=None, noise
     if old is not None:
         run["baseline"] = compare(run["records"], old, spec.noise if noise is None else noise,
                                   spec.min_change_s if min_change_s is None else min_change_s, str(baseline))
-    figures, fits = draw_all(run["records"], out_dir)
-    run["scaling"] = fits
+    try:
+        figures, fits = draw_all(run["records"], out_dir)
+        run["scaling"] = fits
+    except KeyboardInterrupt:  # Ctrl-C while drawing: the report of what was measured, without figures
+        run["interrupted"], figures = True, []
+        log(f"interrupted while drawing: keeping the {len(run['records'])} records measured, no figures")
     write_results(out_dir, run)
-    (out_dir / "report.md").write_text(report(run, figures))
+    write_text_atomic(out_dir / "report.md", report(run, figures))
     return run

@@ -39,7 +39,8 @@ def main(argv=None, import_s: float = 0.0) -> int:
                    status="converged" if sol.success else "not_converged")
     else:
         from apf_ocp.api import solve
-        r = solve(scenario, payload["method"])
+        from apf_ocp.results import finished
+        r = finished(solve(scenario, payload["method"]))  # Ctrl-C: no figures
         out.update(build_s=r.compute.build_s, solve_s=r.compute.solve_s, t_f=r.t_f, iterations=r.compute.iterations,
                    status=r.status)
     out["total_s"] = out["build_s"] + out["solve_s"]

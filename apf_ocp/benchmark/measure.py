@@ -157,10 +157,11 @@ def _ocp(path, sets, repeats, warmups) -> dict:
 
 def _closed_loop(path, sets, method, repeats, warmups) -> dict:
     from ..api import solve
+    from ..results import finished
 
     for _ in range(warmups):
-        solve(load_scenario(path, sets), method)
-    results = [solve(load_scenario(path, sets), method) for _ in range(repeats)]
+        finished(solve(load_scenario(path, sets), method))
+    results = [finished(solve(load_scenario(path, sets), method)) for _ in range(repeats)]  # Ctrl-C: no record
     r = results[-1]
     out = {"status": r.status, "t_f": r.t_f, "iterations": r.compute.iterations, "primary": "cold_median_s",
            "per_step_median_s": statistics.median(x.compute.per_step_median_s for x in results),

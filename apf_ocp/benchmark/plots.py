@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..results import atomic_file
 from .measure import primary_time
 
 
@@ -52,7 +53,8 @@ def times_per_variant(records, path) -> str | None:
         ax.set_title(f"{case}: {method}", fontsize=9)
         ax.set_ylabel("median time [s] (whiskers: min-max)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_file(path) as tmp:  # whole or absent, Ctrl-C or not
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return str(path)
 
@@ -100,7 +102,8 @@ def performance_profile(records, path) -> str | None:
                  f"{len(next(iter(ratios.values())))} problems (case x method x size)", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_file(path) as tmp:  # whole or absent, Ctrl-C or not
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return str(path)
 
@@ -156,7 +159,8 @@ def time_against_nodes(fits, path) -> str | None:
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_file(path) as tmp:  # whole or absent, Ctrl-C or not
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return str(path)
 

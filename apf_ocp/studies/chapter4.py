@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..api import solve
 from ..resources import thesis_file, thesis_tables
 from ..scenario_file import read_toml
 from .chapter3 import U_MAX_CASES
-from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, say, thesis_scenario
+from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, say, solve, thesis_scenario
 
 # ------------------------------------------------------------------ Table 4.1
 

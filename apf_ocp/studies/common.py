@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import math
 
+from ..api import solve as solve_once
 from ..resources import thesis_file
+from ..results import finished
 from ..scenario_file import load_scenario
 
 #: the thesis's two scenario files (problems/thesis/)
@@ -14,6 +16,12 @@ MOTORBOAT = "motorboat.toml"
 def thesis_scenario(name: str, overrides=()):
     """One of the thesis's scenario files, loaded with ``--set``-style overrides."""
     return load_scenario(thesis_file(name), list(overrides))
+
+
+def solve(scenario, method, **options):
+    """``apf_ocp.solve``, with Ctrl-C raised as KeyboardInterrupt: a run that Ctrl-C
+    stopped is no row of a table."""
+    return finished(solve_once(scenario, method, **options))
 
 
 def say(log, message: str) -> None:

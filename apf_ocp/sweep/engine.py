@@ -7,16 +7,19 @@ resumes where it stopped: only the cases in flight are lost, none is duplicated.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter, defaultdict
 
 from ..errors import ScenarioError
 from ..results import write_text_atomic
 from .store import Appender, read_records
-from .worker import finite, blank_record, run_group
+from .worker import finite, blank_record, run_case, run_group
 
 EXECUTORS = ("local", "dask", "serial")
 RESULT_DIR = "results"
@@ -41,7 +44,8 @@ def plan(study, folder, retry_failed=False):
     """(cases, groups to run {group: [case dicts]}, records already there)."""
     cases = study.case_list()
     records = read_records(folder)
-    skip = {cid for cid, r in records.items() if r.get("error") is None or not retry_failed}
+    skip = {cid for cid, r in records.items()  # an "interrupted" record (older versions wrote them) is no result
+            if r.get("status") != "interrupted" and (r.get("error") is None or not retry_failed)}
     groups = defaultdict(list)
     for c in cases:
         if c.case_id in skip:
@@ -103,6 +107,46 @@ def _store(out, appender, rec, keep):
     appender.write(rec)
 
 
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """SIGINT ignored while the local workers start: they inherit it, so Ctrl-C at the
+    terminal (sent to every process of the group) stops this process alone, which
+    closes the cluster, and no worker prints a KeyboardInterrupt traceback.  A press
+    in these seconds is not heard."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is \
+        threading.main_thread() else None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _close(client, cluster, cancel) -> None:
+    """Close the Dask client and cluster, with ``cancel`` (the futures of an
+    interrupted sweep) cancelled first; Ctrl-C again meanwhile, and Dask's own
+    complaints about the tasks it drops, are not heard."""
+    import logging
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is \
+        threading.main_thread() else None
+    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [q.level for q in quiet]
+    try:
+        if cancel:
+            for q in quiet:
+                q.setLevel(logging.CRITICAL)
+            client.cancel(list(cancel))
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    finally:
+        for q, level in zip(quiet, levels):
+            q.setLevel(level)
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
 def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_failed=False,
               keep_results=False, quiet=False, log=None) -> dict:
     """Run every pending case; returns a summary {cases, skipped, ran, errors, wall_s,
@@ -125,14 +169,15 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
     pending = sum(len(g) for g in groups.values())
     say(f"{study.name}: {len(cases)} cases, {len(cases) - pending} already in {out}, {pending} to run")
     summary = {"cases": len(cases), "skipped": len(cases) - pending, "ran": 0, "errors": 0, "executor": executor}
-    bar, client, cluster = _Bar(pending, quiet), None, None
+    bar, client, cluster, futures = _Bar(pending, quiet), None, None, {}
     tic = time.perf_counter()
     try:
         with Appender(out) as appender:
             if groups and executor == "serial":
                 tic = time.perf_counter()
                 for gid in sorted(groups):
-                    for rec in run_group(study.scenario_path, groups[gid], study.time_limit_s, keep_results):
+                    for case in groups[gid]:  # each case stored as it ends: Ctrl-C keeps every finished one
+                        rec = run_case(study.scenario_path, case, study.time_limit_s, keep_results)
                         _store(out, appender, rec, keep_results)
                         summary["ran"] += 1
                         summary["errors"] += rec["error"] is not None
@@ -140,8 +185,10 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
             elif groups:
                 distributed = _dask()
                 if executor == "local":
-                    cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                                       processes=True, dashboard_address=None)
+                    with _workers_ignore_ctrl_c():
+                        cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                                           threads_per_worker=1, processes=True,
+                                                           dashboard_address=None)
                     client = distributed.Client(cluster)
                 else:
                     try:
@@ -169,10 +216,7 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
         summary["interrupted"] = True
     finally:
         bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster, futures if summary.get("interrupted") else None)
     summary["wall_s"] = time.perf_counter() - tic
     summary["throughput"] = summary["ran"] / summary["wall_s"] if summary["ran"] and summary["wall_s"] > 0 else 0.0
     final = read_records(out)

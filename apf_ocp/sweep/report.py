@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 
 from ..errors import ScenarioError
-from ..results import write_text_atomic
+from ..results import atomic_file, write_text_atomic
 from .store import RESULTS, read_records
 
 CONFIDENCE = 0.95
@@ -100,6 +100,12 @@ def _flat(record: dict) -> dict:
     return row
 
 
+def save_figure(fig, path) -> None:
+    """``fig`` to ``path`` (PNG at 110 dpi), whole or not at all (``atomic_file``)."""
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+
+
 def write_parquet(records: list, path) -> str | None:
     """The records as one Parquet table (None when pyarrow is missing)."""
     try:
@@ -118,9 +124,8 @@ def write_parquet(records: list, path) -> str | None:
         elif len(kinds) > 1:
             values = [None if v is None else str(v) for v in values]
         data[c] = values
-    tmp = f"{path}.tmp"
-    pq.write_table(pa.table(data), tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        pq.write_table(pa.table(data), tmp)
     return str(path)
 
 
@@ -190,7 +195,8 @@ def sweep_report(folder, log=None) -> dict:
         if not isinstance(info, dict):
             raise ScenarioError("expected a JSON object", source=info_path)
     every = list(read_records(folder).values())
-    records = [r for r in every if isinstance(r.get("method"), str) and isinstance(r.get("params", {}), dict)]
+    records = [r for r in every if isinstance(r.get("method"), str) and isinstance(r.get("params", {}), dict)
+               and r.get("status") != "interrupted"]  # Ctrl-C's (older versions recorded it): no result
     ids = set(info.get("case_ids") or [])
     if ids:  # only this study's cases: a folder may keep records of an earlier version of the study
         records = [r for r in records if r["case_id"] in ids]
@@ -254,7 +260,7 @@ def sweep_report(folder, log=None) -> dict:
         ax.set_title(f"success against {key} ({CONFIDENCE:.0%} Clopper-Pearson)")
         fig.tight_layout()
         name = f"success_{''.join(c if c.isalnum() else '_' for c in key)}.png"
-        fig.savefig(os.path.join(folder, name), dpi=110)
+        save_figure(fig, os.path.join(folder, name))
         plt.close(fig)
         out[f"success_{key}"] = os.path.join(folder, name)
         lines += ["", f"![success against {key}]({name})"]
@@ -270,7 +276,7 @@ def sweep_report(folder, log=None) -> dict:
             ax.set_ylabel(f"t_f / t_f of {reference}")
             ax.set_title("t_f relative to the reference (converged cases)")
             fig.tight_layout()
-            fig.savefig(os.path.join(folder, "tf_ratio.png"), dpi=110)
+            save_figure(fig, os.path.join(folder, "tf_ratio.png"))
             plt.close(fig)
             out["tf_ratio"] = os.path.join(folder, "tf_ratio.png")
             lines += ["", f"t_f over `{reference}`'s, converged cases:", "", "| method | n | median | 90% | max |",
@@ -296,7 +302,7 @@ def sweep_report(folder, log=None) -> dict:
         ax.legend(fontsize=8)
     ax.set_title("final misses")
     fig.tight_layout()
-    fig.savefig(os.path.join(folder, "misses.png"), dpi=110)
+    save_figure(fig, os.path.join(folder, "misses.png"))
     plt.close(fig)
     out["misses"] = os.path.join(folder, "misses.png")
     lines += ["", "![final misses](misses.png)", ""]

@@ -57,8 +57,11 @@ def blank_record(case: dict) -> dict:
 
 
 def run_case(path, case: dict, time_limit_s: float, keep_result: bool = False) -> dict:
-    """One case -> its record (never raises: an error is recorded with its message)."""
+    """One case -> its record (an error is recorded with its message; Ctrl-C raises
+    KeyboardInterrupt and records nothing, so a resume reruns the case)."""
     from ..api import solve
+    from ..errors import caused_by_interrupt
+    from ..results import finished
     record = blank_record(case)
     tic = time.perf_counter()
 
@@ -67,7 +70,7 @@ def run_case(path, case: dict, time_limit_s: float, keep_result: bool = False) -
             raise CaseTimeLimit(f"time limit of {time_limit_s:g} s exceeded at t = {t:.4g} s of the run")
     try:
         sc = _scenario(path, case["pairs"], case["oracle"])
-        result = solve(sc, case["method"], progress=progress)
+        result = finished(solve(sc, case["method"], progress=progress))  # Ctrl-C: no record at all
         d = result.to_dict()
         record.update({k: d.get(k) for k in FIGURES})
         wall = time.perf_counter() - tic
@@ -79,6 +82,8 @@ def run_case(path, case: dict, time_limit_s: float, keep_result: bool = False) -
     except CaseTimeLimit as exc:
         record.update(status="time_limit", error=str(exc))
     except Exception as exc:  # a bad case or a failure inside a solver: recorded, the sweep goes on
+        if caused_by_interrupt(exc):  # Ctrl-C inside a CasADi call can come as a SystemError
+            raise KeyboardInterrupt from exc
         last = traceback.extract_tb(exc.__traceback__)[-1]
         record.update(status="error", error=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
                                             f"({os.path.basename(last.filename)}:{last.lineno})")
