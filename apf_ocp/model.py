@@ -154,3 +154,13 @@ def compile_model(scenario: Scenario, knowledge_scale: float | None = None) -> M
     if scale not in per_scenario:
         per_scenario[scale] = _build(scenario, scale)
     return per_scenario[scale]
+
+
+def ground_frame(planner: Model, nx: int) -> ca.Function:
+    """``(x, t) -> x`` with a velocity through the water replaced by the ground velocity
+    (water velocity + the planner's current at x, t), so the OCP's terminal velocity is
+    ``mission.goal_velocity`` over the ground: a boat stops over the ground where a
+    current flows (for vehicles whose states 2 and 3 are the velocity through the water)."""
+    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
+    cur = planner.planner_current(x[:2], t)
+    return ca.Function("ground_frame", [x, t], [ca.vertcat(x[:2], x[2] + cur[0], x[3] + cur[1], x[4:])])

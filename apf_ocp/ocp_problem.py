@@ -15,7 +15,7 @@ from .discretization import step_function, thesis_step
 from .domain import check_current, grid_bounds
 from .errors import ScenarioError
 from .islands import check_margin, path_constraints
-from .model import Model, compile_model
+from .model import Model, compile_model, ground_frame
 from .simulate import goal_state, initial_state
 from .transcription import MultipleShooting
 
@@ -116,18 +116,9 @@ def build_ocp(scenario, relaxed: bool = False, symbolic: str | None = None, solv
                            t_max=settings.t_f_max, solver=settings.solver, max_iter=settings.max_iter,
                            tol=settings.tol, free_terminal=(0,) if settings.free_final_x else (),
                            state_path=path_constraints(scenario.islands, step, margin=margin), symbolic=symbolic,
-                           solver_options=solver_options, terminal_map=ground_frame(planner, nx) if vehicle.has_velocity_state else None)
+                           solver_options=solver_options,
+                           terminal_map=ground_frame(planner, nx) if vehicle.has_velocity_state else None)
     return OCPProblem(scenario, model, planner, step, nlp, time.perf_counter() - tic, settings, relaxation)
-
-
-def ground_frame(planner: Model, nx: int) -> ca.Function | None:
-    """``(x, t) -> x`` with a velocity through the water replaced by the ground velocity
-    (water velocity + the planner's current at x, t), so the OCP's terminal velocity is
-    ``mission.goal_velocity`` over the ground: a boat stops over the ground where a
-    current flows (for vehicles whose states 2 and 3 are the velocity through the water)."""
-    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
-    cur = planner.planner_current(x[:2], t)
-    return ca.Function("ground_frame", [x, t], [ca.vertcat(x[:2], x[2] + cur[0], x[3] + cur[1], x[4:])])
 
 
 # ---------------------------------------------------------------- solving

@@ -138,6 +138,18 @@ def test_ocp_build_is_announced_unless_quiet():
     assert "building" not in proc.stderr
 
 
+def test_a_long_ocp_build_logs_each_nlp_unless_quiet():
+    """From 300 nodes (over ~2 s of build) build_ocp logs each NLP it builds; the CLI
+    shows the package's log on stderr unless --quiet."""
+    sets = ["--set", "ocp.nodes=300", "--set", "ocp.starts=1"]
+    proc = run_cli("solve", MOTOR, "--method", "ocp", *sets)
+    assert proc.returncode in (0, 1), proc.stderr
+    assert "  ... building the OCP: 300 nodes" in proc.stderr.splitlines()
+    assert "building the OCP: 300" not in run_cli("solve", MOTOR, "--method", "ocp", *sets, "--quiet").stderr
+    short = run_cli("solve", MOTOR, "--method", "ocp", "--set", "ocp.nodes=299", "--set", "ocp.starts=1")
+    assert "  ... building" not in short.stderr
+
+
 # ------------------------------------------------------------------ 3. expressions in the user's words
 
 AST_NAMES = {name for name in dir(ast) if isinstance(getattr(ast, name), type)

@@ -215,3 +215,17 @@ def test_the_search_keeps_the_seed_of_its_optimum(strait):
     again = problem.nlp.solve(problem.parameters(), best.extra["w0"])
     assert again.success and again.t_f == pytest.approx(best.t_f, rel=1e-6)
     assert best.t_f == pytest.approx(r.t_f, rel=1e-6)
+
+
+@pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="no C compiler")
+def test_the_generated_c_ocp_reaches_the_default_searchs_optimum(strait, tmp_path):
+    """The export bakes in the seed of Python's best optimum: the C OCP solved from it (fatrop,
+    the MX transcription) reaches the same t_f, and its plan replayed on the C plant arrives."""
+    from apf_ocp import codegen
+    sc, r = strait
+    manifest = codegen.generate(sc, "ocp", tmp_path / "strait")
+    codegen.build(manifest)
+    c = codegen.run_harness(manifest)
+    assert c["plan"]["ok"] is True
+    assert c["plan"]["t_f"] == pytest.approx(r.t_f, rel=1e-5)
+    assert c["replay"]["ended"] == "goal"

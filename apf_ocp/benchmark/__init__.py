@@ -12,12 +12,12 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ..results import write_text_atomic
 from .baseline import compare, load_baseline
 from .measure import measure as measure_record, primary_time, record_mode
 from .output import SCHEMA_VERSION, environment, report, write_results
 from .plots import draw_all
 from .spec import BenchSpec, load_spec
-from ..results import write_text_atomic
 
 __all__ = ["run_spec", "load_spec", "BenchSpec", "default_spec_path", "EXIT_SLOWER"]
 
@@ -88,12 +88,20 @@ def run_spec(spec: BenchSpec, out_dir, quick: bool = False, baseline=None, noise
     if old is not None:
         run["baseline"] = compare(run["records"], old, spec.noise if noise is None else noise,
                                   spec.min_change_s if min_change_s is None else min_change_s, str(baseline))
+    figures = []
     try:
-        figures, fits = draw_all(run["records"], out_dir)
-        run["scaling"] = fits
-    except KeyboardInterrupt:  # Ctrl-C while drawing: the report of what was measured, without figures
-        run["interrupted"], figures = True, []
-        log(f"interrupted while drawing: keeping the {len(run['records'])} records measured, no figures")
+        if not run["interrupted"]:  # interrupted: the report at once, without figures
+            log(f"drawing the figures in {out_dir}")
+            figures, run["scaling"] = draw_all(run["records"], out_dir)
+        _write(out_dir, run, figures)
+    except KeyboardInterrupt:  # Ctrl-C while drawing or writing: the files of what was measured, marked
+        run["interrupted"] = True
+        log(f"interrupted: keeping the {len(run['records'])} records measured")
+        _write(out_dir, run, figures)
+    return run
+
+
+def _write(out_dir: Path, run: dict, figures: list) -> None:
+    """results.json, results.csv and report.md, each atomically (whole or as before)."""
     write_results(out_dir, run)
     write_text_atomic(out_dir / "report.md", report(run, figures))
-    return run

@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -52,6 +53,9 @@ def build(manifest, cc: str | None = None, cflags=None):
     binary, library = out / "bin" / "closed_loop", out / "lib" / f"lib{name}.so"
     if manifest.build.get("key") == key and binary.is_file() and library.is_file():
         return binary
+    if manifest.build:  # the old build's key goes before its files are replaced: Ctrl-C then leaves no
+        manifest.build = {}  # half-linked binary that a later build could take for that key's
+        manifest.write()
     (out / "bin").mkdir(exist_ok=True)
     (out / "lib").mkdir(exist_ok=True)
     (out / "obj").mkdir(exist_ok=True)
@@ -59,27 +63,59 @@ def build(manifest, cc: str | None = None, cflags=None):
     tic = time.perf_counter()
     sources = [f"{name}_law.c", f"{name}.c", f"{name}_plant.c", "main.c"]
     jobs = []  # compile the sources side by side: the law's C is the long one
-    for src in sources:
-        obj = f"obj/{Path(src).stem}.o"
-        jobs.append((src, subprocess.Popen([cc, *cflags, "-fPIC", *inc, "-c", src, "-o", obj], cwd=out,
-                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)))
-    for src, job in jobs:
-        log = job.communicate()[0]
-        if job.returncode != 0:
-            raise RuntimeError(f"{cc} failed on {out / src}:\n{log[-4000:]}")
-    compile_s = time.perf_counter() - tic
-    libs = _lib_flags(manifest.libraries)
-    objs = [f"obj/{Path(src).stem}.o" for src in sources]
-    for cmd in ([cc, *cflags, "-shared", objs[0], "-o", str(library.relative_to(out)), *libs],
-                [cc, *cflags, *objs, "-o", str(binary.relative_to(out)), *libs]):
-        run = subprocess.run(cmd, cwd=out, capture_output=True, text=True)
-        if run.returncode != 0:
-            raise RuntimeError(f"linking failed: {' '.join(cmd)}\n{run.stderr[-4000:]}")
+    try:
+        for src in sources:
+            obj = f"obj/{Path(src).stem}.o"
+            jobs.append((src, _start([cc, *cflags, "-fPIC", *inc, "-c", src, "-o", obj], out)))
+        for src, job in jobs:
+            log = job.communicate()[0]
+            if job.returncode != 0:
+                raise RuntimeError(f"{cc} failed on {out / src}:\n{log[-4000:]}")
+        compile_s = time.perf_counter() - tic
+        libs = _lib_flags(manifest.libraries)
+        objs = [f"obj/{Path(src).stem}.o" for src in sources]
+        for cmd in ([cc, *cflags, "-shared", objs[0], "-o", str(library.relative_to(out)), *libs],
+                    [cc, *cflags, *objs, "-o", str(binary.relative_to(out)), *libs]):
+            jobs.append(("link", _start(cmd, out)))
+            log = jobs[-1][1].communicate()[0]
+            if jobs[-1][1].returncode != 0:
+                raise RuntimeError(f"linking failed: {' '.join(cmd)}\n{log[-4000:]}")
+    finally:  # Ctrl-C or a failure: no compiler (cc1, as, ld) runs on
+        for _, job in jobs:
+            _stop(job)
     manifest.build = {"key": key, "cc": cc, "cflags": list(cflags), "binary": str(binary), "library": str(library),
                       "compile_s": compile_s, "total_s": time.perf_counter() - tic,
                       "binary_bytes": binary.stat().st_size}
     manifest.write()
     return binary
+
+
+def _start(cmd, cwd) -> subprocess.Popen:
+    """A compiler command in its own process group (its cc1, as and ld children with it),
+    stdout and stderr together; the terminal's Ctrl-C reaches this process alone, which
+    stops the group (:func:`_stop`)."""
+    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def _stop(job: subprocess.Popen, grace_s: float = 0.5) -> None:
+    """Stop ``job``'s process group if the job still runs, and reap it: SIGTERM first
+    (the compiler driver then deletes its half-written output and its temporary
+    files), SIGKILL after ``grace_s`` [s]."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        if job.poll() is not None:
+            break
+        try:
+            os.killpg(job.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            job.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            continue
+    job.wait()
+    if job.stdout is not None:
+        job.stdout.close()
 
 
 def linked_libraries(path) -> list[str]:

@@ -50,7 +50,8 @@ def finish_line(scenario) -> float | None:
 class Capture:
     """The capture OCP (module docstring) over the fixed-horizon NLP's model ``step``."""
 
-    def __init__(self, scenario, step, nx, nu, *, lbu, ubu, path, lbx, ubx, state_path, relaxation=None):
+    def __init__(self, scenario, step, nx, nu, *, lbu, ubu, path, lbx, ubx, state_path, relaxation=None,
+                 terminal_map=None):
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.hyb, self.relaxation = hyb, relaxation
@@ -65,7 +66,7 @@ class Capture:
                                     state_path=state_path, terminal="fixed", t_min=hyb.dt,
                                     t_max=CAPTURE_T_MAX * hyb.horizon, solver="ipopt",
                                     solver_options={"ipopt": {"max_wall_time": hyb.time_budget_s}},
-                                    max_iter=hyb.max_iter, tol=1e-6)
+                                    max_iter=hyb.max_iter, tol=1e-6, terminal_map=terminal_map)
         self.kkt = self.nlp.kkt_function()
         self.nlp.solver_for("seeded")  # built now, so that no update pays for it
         self.last = None  # the last capture plan's w, or None when the law is not capturing

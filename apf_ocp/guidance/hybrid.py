@@ -51,7 +51,7 @@ from ..domain import grid_bounds
 from ..errors import ScenarioError
 from ..initial_guess import apf_plan_guess
 from ..islands import path_constraints
-from ..model import compile_model
+from ..model import compile_model, ground_frame
 from ..simulate import MAX_STEPS, Law, run_law
 from ..transcription import MultipleShooting
 from ..vehicles import Sailboat
@@ -105,7 +105,7 @@ class SoundRH(RHUpdate):
         lbx, ubx = grid_bounds(planner.planner_grids, nx)  # nodes on the planner's data and between the banks:
         if scenario.width is not None:  # the plant ends a run at a bank, so a measured state is never beyond one
             lbx[1], ubx[1] = max(lbx[1], 0.0), min(ubx[1], scenario.width)
-        opts, islands = solver_options(hyb), path_constraints(scenario.islands, step)
+        opts, islands = solver_options(hyb), path_constraints(scenario.islands, step, margin=scenario.mission.island_margin)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=islands,
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
@@ -117,7 +117,8 @@ class SoundRH(RHUpdate):
             xN, pN = ca.SX.sym("xN", nx), ca.SX.sym("p", self.nlp.np)
             self.time_left = ca.Function("time_left", [xN, pN], [cost_to_go(xN, pN)])
             self.capture = Capture(scenario, step, nx, nu, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
-                                   state_path=islands, relaxation=self.relaxation)
+                                   state_path=islands, relaxation=self.relaxation,
+                                   terminal_map=ground_frame(self.planner, nx) if vehicle.has_velocity_state else None)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
                                     self.relaxation)
         self.function = self._build_function()
