@@ -189,6 +189,7 @@ class _Recorder(ca.Callback):
     def __init__(self, nlp: FitNLP):
         ca.Callback.__init__(self)
         self.nx, self.ng = nlp.z.numel(), nlp.g.numel()
+        self.true_cost = ca.Function("fit_cost", [nlp.z], [nlp.cost])
         self.best_f, self.best_z, self.best_it, self.history = math.inf, None, -1, []
         self.construct("fit_recorder", {})
 
@@ -209,7 +210,7 @@ class _Recorder(ca.Callback):
         return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
 
     def eval(self, arg):
-        f, g = float(arg[1]), np.asarray(arg[2]).ravel()
+        f, g = float(self.true_cost(arg[0])), np.asarray(arg[2]).ravel()
         if np.isfinite(f) and g.min() >= -FEASIBLE_TOL and f < self.best_f:
             self.best_f, self.best_z, self.best_it = f, np.asarray(arg[0]).ravel().copy(), len(self.history)
         self.history.append(self.best_f)
@@ -239,7 +240,13 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     f0 = float(ca.Function("f", [nlp.z], [nlp.cost])(z0))
     scale = 1.0 / max(f0, 1e-12)
     recorder = _Recorder(nlp)
-    solver = ca.nlpsol("fit", "ipopt", {"x": nlp.z, "f": nlp.cost * scale, "g": nlp.g}, {
+    import os
+    tau = float(os.environ.get("FIT_TAU", "0"))
+    if tau > 0:
+        prob = {"x": nlp.z, "f": nlp.cost * scale - tau * ca.sum1(ca.log(nlp.g / (1 + nlp.g))), "g": nlp.g}
+    else:
+        prob = {"x": nlp.z, "f": nlp.cost * scale, "g": nlp.g}
+    solver = ca.nlpsol("fit", "ipopt", prob, {
         "print_time": False, "iteration_callback": recorder, "ipopt": {
             "print_level": 0, "sb": "yes", "hessian_approximation": hessian, "max_iter": max_iter,
             "tol": KKT_TOL, "acceptable_iter": 0}})
@@ -251,7 +258,7 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     status = str(stats.get("return_status", ""))
     stop = STOPS.get(status, status)
     best = recorder.best_z if recorder.best_z is not None else z0
-    cost = recorder.best_f / scale if recorder.best_z is not None else f0
+    cost = recorder.best_f if recorder.best_z is not None else f0
     return FitResult(nlp.obstacles(best), float(cost), f0, stop in ("kkt", "kkt_acceptable", "stall"),
                      int(stats["iter_count"]), build_s, solve_s, free_y, status, stop, recorder.best_it)
 

@@ -108,7 +108,12 @@ def apf_guess(problem) -> np.ndarray:
     mid = 0.5 * (tn[:-1] + tn[1:])
     idx = np.minimum(np.searchsorted(roll.t, mid) - 1, len(roll.controls) - 1).clip(0)
     lbu, ubu = problem.nlp.control_bounds(0)
-    controls = np.clip(roll.controls[idx], lbu, ubu)
+    controls = roll.controls[idx]
+    if problem.relaxation is not None:  # the APF's sail angles as pushes of the convexified set
+        u = ca.SX.sym("u", controls.shape[1])
+        effect = ca.Function("effect_map", [u], [problem.relaxation.effect_map(u)])
+        controls = np.array([np.asarray(effect(c)).ravel() for c in controls])
+    controls = np.clip(controls, lbu, ubu)
     return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max))
 
 

@@ -380,12 +380,12 @@ class TimeToGoSettings:
     the field's box over 200, made finer where the water is narrow, so that the narrowest
     gap (between the banks, between an island and a bank or another island) spans at least
     ``cells_across`` cells.  ``max_cells`` caps the grid's nodes (the HJB solve takes
-    about 0.2 ms a node): a ``resolution`` that needs more is bad input, and a chosen
-    one is coarsened to the cap, with a warning.
+    about 0.2 ms and 3 kB a node here: 100,000 nodes, 20 s and 300 MB): a ``resolution``
+    that needs more is bad input, and a chosen one is coarsened to the cap, with a warning.
     """
     resolution: float = 0.0
-    cells_across: int = 10
-    max_cells: int = 250_000
+    cells_across: int = 8
+    max_cells: int = 100_000
 
     def __post_init__(self):
         _store(self,

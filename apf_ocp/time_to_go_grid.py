@@ -75,7 +75,7 @@ def grid_spacing(scenario, bounds, resolution: float | None = None) -> float:
     if given is not None:
         raise ScenarioError(f"a {given:g} m grid on the field's {x1 - x0:g} x {y1 - y0:g} m box has {nodes} nodes, "
                             f"more than time_to_go.max_cells = {settings.max_cells} (the HJB solve takes about "
-                            "0.2 ms a node): use a coarser resolution or raise max_cells", key, scenario.source)
+                            "0.2 ms and 3 kB a node): use a coarser resolution or raise max_cells", key, scenario.source)
     coarse = h
     while (round((x1 - x0) / coarse) + 1) * (round((y1 - y0) / coarse) + 1) > settings.max_cells:
         coarse *= 1.05

@@ -229,3 +229,31 @@ def test_the_generated_c_ocp_reaches_the_default_searchs_optimum(strait, tmp_pat
     assert c["plan"]["ok"] is True
     assert c["plan"]["t_f"] == pytest.approx(r.t_f, rel=1e-5)
     assert c["replay"]["ended"] == "goal"
+
+
+def test_contact_is_judged_on_the_resimulated_path_not_on_chords_between_nodes():
+    """A converged plan judged again with a small island added where it bulges: on the chord
+    between two nodes, off the curved path (the chord test would call it a collision), it is
+    no contact; on the path itself, it is a collision named on the re-simulated run."""
+    from apf_ocp.ocp_run import ocp_result
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", {"stream.u_max": 2.0, "ocp.nodes": 8})
+    problem = build_ocp(sc)
+    best, sols = solve_problem(problem)
+    def current(x, y, t):
+        return 4 * 2.0 * y * (200.0 - y) / 200.0 ** 2, 0.0
+    ref = apf_ocp.solve(sc, "ocp")
+    path, _, _ = resimulate(sc, ref, current, samples=600)
+    nodes = best.states[:, :2]
+    def sag_of(k):  # (the chord's middle, the path's nearest point to it, their distance less a sample)
+        mid = 0.5 * (nodes[k] + nodes[k + 1])
+        leg = path[600 * k:600 * (k + 1) + 1]  # the path over interval k, about 2 cm between samples
+        gaps = np.hypot(*(leg - mid).T)
+        return mid, leg[int(np.argmin(gaps))], float(np.min(gaps)) - 0.03
+    chord_mid, path_mid, sag = max((sag_of(k) for k in range(len(nodes) - 1)), key=lambda m: m[2])
+    assert sag > 0.05  # the path bulges off the chord
+    on_chord = sc.replace(islands=(Island(center=tuple(chord_mid), radius=sag / 3),))
+    r = ocp_result(build_ocp(on_chord), best, sols)
+    assert r.status == "converged", r.message
+    on_path = sc.replace(islands=(Island(center=tuple(path_mid), radius=sag / 3),))
+    r = ocp_result(build_ocp(on_path), best, sols)
+    assert r.status == "collision" and "re-simulated" in r.message

@@ -413,3 +413,54 @@ def test_the_field_is_cached_on_disk_by_the_scenarios_hash(tmp_path, monkeypatch
     assert "loaded_from" not in redone.info
     np.testing.assert_array_equal(redone.values, first.values)
 
+
+
+def two_islands(gap, **settings):
+    """problems/examples/island.toml with a second island ``gap`` [m] above the first."""
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "island.toml",
+                               [f"time_to_go.{k}={v}" for k, v in settings.items()])
+    return sc.replace(islands=sc.islands + (apf_ocp.Island(center=(101.0, 130.0 + gap), radius=15.0),))
+
+
+def test_the_default_grid_resolves_the_narrowest_water():
+    """time_to_go.resolution = 0 (the default): the box's longer side over 200, finer where
+    the water is narrow (time_to_go.cells_across = 8 cells across the narrowest gap)."""
+    from apf_ocp.time_to_go_grid import default_bounds, grid_spacing, narrowest_water
+    plain = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "island.toml")
+    assert narrowest_water(plain) == pytest.approx(85.0)  # island to bank: 100 - 15
+    box = default_bounds(plain)
+    assert grid_spacing(plain, box) == pytest.approx((box[1] - box[0]) / 200)  # 1.22 m: wide water, as before
+    sc = two_islands(6.0)
+    assert narrowest_water(sc) == pytest.approx(6.0, abs=1e-3)
+    assert grid_spacing(sc, default_bounds(sc)) == pytest.approx(6.0 / 8, rel=1e-3)
+    assert grid_spacing(two_islands(6.0, cells_across=4), box) == pytest.approx(1.5, rel=1e-3)
+    assert grid_spacing(two_islands(6.0, resolution=2.0), box) == 2.0  # the key wins
+    assert narrowest_water(boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))) is None  # open water
+
+
+def test_a_grid_beyond_max_cells_is_refused_when_given_and_coarsened_when_chosen():
+    from apf_ocp.time_to_go_grid import default_bounds, grid_spacing
+    sc = two_islands(1.0)                        # 1 m gap: 0.125 m cells would be 3.1 million nodes
+    box = default_bounds(sc)
+    with pytest.warns(UserWarning, match="time_to_go.max_cells = 100000"):
+        h = grid_spacing(sc, box)
+    nodes = (round((box[1] - box[0]) / h) + 1) * (round((box[3] - box[2]) / h) + 1)
+    assert 0.9e5 < nodes <= 1e5
+    with pytest.raises(ScenarioError) as info:
+        grid_spacing(two_islands(1.0, resolution=0.2), box)
+    assert info.value.key == "time_to_go.resolution" and "time_to_go.max_cells = 100000" in info.value.problem
+    assert grid_spacing(two_islands(1.0, resolution=0.2, max_cells=2_000_000), box) == 0.2
+
+
+def test_the_resolution_key_sets_the_grid_and_the_cache_key(tmp_path, monkeypatch):
+    """time_to_go.resolution is part of the scenario, so of the field's disk cache key."""
+    from apf_ocp.time_to_go import cached_time_to_go
+    monkeypatch.setenv("APF_OCP_CACHE", str(tmp_path))
+    path = ROOT / "problems" / "thesis" / "motorboat.toml"
+    coarse = cached_time_to_go(apf_ocp.load_scenario(path, ["time_to_go.resolution=10"]))
+    assert coarse.resolution == pytest.approx(10.0, rel=0.01)
+    finer = cached_time_to_go(apf_ocp.load_scenario(path, ["time_to_go.resolution=8"]))
+    assert finer.resolution == pytest.approx(8.0, rel=0.01) and "loaded_from" not in finer.info
+    assert len(list((tmp_path / "time_to_go").glob("*.npz"))) == 2
+    again = cached_time_to_go(apf_ocp.load_scenario(path, ["time_to_go.resolution=10"]))
+    assert "loaded_from" in again.info and again.values.shape == coarse.values.shape

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..errors import ScenarioError
+from ..errors import CtrlC, ScenarioError
 
 
 def casadi_dir() -> str:
@@ -66,7 +66,7 @@ def build(manifest, cc: str | None = None, cflags=None):
     try:
         for src in sources:
             obj = f"obj/{Path(src).stem}.o"
-            jobs.append((src, _start([cc, *cflags, "-fPIC", *inc, "-c", src, "-o", obj], out)))
+            _start([cc, *cflags, "-fPIC", *inc, "-c", src, "-o", obj], out, jobs, src)
         for src, job in jobs:
             log = job.communicate()[0]
             if job.returncode != 0:
@@ -76,7 +76,7 @@ def build(manifest, cc: str | None = None, cflags=None):
         objs = [f"obj/{Path(src).stem}.o" for src in sources]
         for cmd in ([cc, *cflags, "-shared", objs[0], "-o", str(library.relative_to(out)), *libs],
                     [cc, *cflags, *objs, "-o", str(binary.relative_to(out)), *libs]):
-            jobs.append(("link", _start(cmd, out)))
+            _start(cmd, out, jobs, "link")
             log = jobs[-1][1].communicate()[0]
             if jobs[-1][1].returncode != 0:
                 raise RuntimeError(f"linking failed: {' '.join(cmd)}\n{log[-4000:]}")
@@ -90,12 +90,14 @@ def build(manifest, cc: str | None = None, cflags=None):
     return binary
 
 
-def _start(cmd, cwd) -> subprocess.Popen:
-    """A compiler command in its own process group (its cc1, as and ld children with it),
-    stdout and stderr together; the terminal's Ctrl-C reaches this process alone, which
-    stops the group (:func:`_stop`)."""
-    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+def _start(cmd, cwd, jobs: list, label: str) -> None:
+    """Start a compiler command in its own process group (its cc1, as and ld children
+    with it), stdout and stderr together, and append ``(label, job)`` to ``jobs``.  The
+    terminal's Ctrl-C reaches this process alone, which stops the group (:func:`_stop`);
+    a press while the job starts is raised once it is in ``jobs``."""
+    with CtrlC():
+        jobs.append((label, subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                             text=True, start_new_session=True)))
 
 
 def _stop(job: subprocess.Popen, grace_s: float = 0.5) -> None:
