@@ -39,15 +39,14 @@ class FitResult:
     build_s: float
     solve_s: float
     free_y: bool
-    status: str = ""         # IPOPT's return status
-    stop: str = ""           # the stopping rule that fired: kkt, stall or iteration_cap (STOPS)
-    best_iteration: int = 0  # the iteration whose iterate is returned (0: the start)
+    status: str = ""         # the method
+    stop: str = ""           # the stopping rule that fired: one of CONVERGED, or "iteration_cap"
 
     def to_dict(self):
         return {"obstacles": [list(map(float, o)) for o in self.obstacles], "cost": self.cost,
                 "initial_cost": self.initial_cost, "success": self.success, "iterations": self.iterations,
                 "build_s": self.build_s, "solve_s": self.solve_s, "free_y": self.free_y, "status": self.status,
-                "stop": self.stop, "best_iteration": self.best_iteration}
+                "stop": self.stop}
 
 
 def _law(scenario, model, x, params, n, mu):
@@ -93,17 +92,15 @@ def rollout_function(scenario, n: int, steps: int, mu: float = 0.2) -> ca.Functi
     return ca.Function("apf_rollout", [x0, pm], [ca.horzcat(x0, X)], ["x0", "p"], ["X"])
 
 
-#: the fit's stopping rule (see :func:`fit_pseudo_obstacles`): IPOPT's KKT tolerance on the
-#: NLP whose cost is scaled to 1 at the start, and the stall rule: the best feasible cost has
-#: fallen by less than STALL_RTOL (relative) over the last STALL_ITERATIONS iterations
-KKT_TOL = 1e-6
-STALL_RTOL = 1e-4
-STALL_ITERATIONS = 30
-#: a feasible iterate: every path step outside every obstacle, d >= 1.05, to this slack
-FEASIBLE_TOL = 1e-6
-#: what each stopping rule is called in FitResult.stop
-STOPS = {"Solve_Succeeded": "kkt", "Solved_To_Acceptable_Level": "kkt_acceptable", "User_Requested_Stop": "stall",
-         "Maximum_Iterations_Exceeded": "iteration_cap"}
+#: the fit's stopping rules (Levenberg-Marquardt, :func:`fit_pseudo_obstacles`): an accepted
+#: step lowers the cost by less than FTOL relative ("cost_decrease"), or moves z by less than
+#: XTOL relative ("step"), or no feasible step lowers the cost even at damping LAMBDA_MAX
+#: ("no_descent": a local minimum to the precision the rollout allows); else max_iter
+#: ("iteration_cap")
+FTOL = 1e-8
+XTOL = 1e-9
+LAMBDA_MAX = 1e10
+CONVERGED = ("cost_decrease", "step", "no_descent")
 
 
 @dataclass
@@ -111,6 +108,7 @@ class FitNLP:
     """The fit as an NLP in z (per obstacle: radius [m], x [m], and y [m] when free):
     ``cost`` the matching cost [m^2], ``g`` >= 0 the path outside every obstacle."""
     z: object
+    residuals: object        # cost = sum(residuals^2) [m^2]
     cost: object
     g: object
     z0: np.ndarray
@@ -154,7 +152,11 @@ def fit_nlp(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False
     w = 0.5 * (1 + ca.tanh((h - yk) / 2.0))             # 1 before the far bank, 0 after
     bump = w * (1 - w)                                   # peaks where the path crosses it
     err = xs - x_ref(ca.fmin(ca.fmax(yk, ry[0]), ry[-1]).T).T
-    cost = ca.sum2(w * err ** 2) + 10.0 * ca.sum2(bump * (xs - scenario.goal[0]) ** 2)
+    # the cost is sum(residuals^2): sum_k w_k err_k^2 + 10 sum_k bump_k (x_k - x_B)^2
+    # (the weights floored at 1e-300: sqrt has no derivative at 0, where tanh saturates)
+    residuals = ca.horzcat(ca.sqrt(ca.fmax(w, 1e-300)) * err,
+                           ca.sqrt(10.0 * ca.fmax(bump, 1e-300)) * (xs - scenario.goal[0])).T
+    cost = ca.sumsqr(residuals)
     g = []
     for i in range(n):  # the path stays outside each ellipse (d >= 1.05) at every step
         d = ((xs - params[3 * i + 1]) ** 2 + (yk - params[3 * i + 2]) ** 2) / params[3 * i] ** 2
@@ -163,7 +165,7 @@ def fit_nlp(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False
     z0 = np.ravel([per[:2] + ([y] if free_y else []) for y in ys])
     lbz = np.ravel([[1.0, -1e3] + ([-0.25 * h] if free_y else []) for _ in ys])
     ubz = np.ravel([[50.0, 1e3] + ([1.25 * h] if free_y else []) for _ in ys])
-    return FitNLP(z, cost, ca.vertcat(*g), z0, lbz, ubz, ys, free_y)
+    return FitNLP(z, residuals, cost, ca.vertcat(*g), z0, lbz, ubz, ys, free_y)
 
 
 def feasible_start(nlp: FitNLP, shrink: float = 0.8, tries: int = 40) -> np.ndarray:
@@ -182,85 +184,71 @@ def feasible_start(nlp: FitNLP, shrink: float = 0.8, tries: int = 40) -> np.ndar
     return z
 
 
-class _Recorder(ca.Callback):
-    """IPOPT's iteration callback: keeps the best feasible iterate by the true cost and
-    asks IPOPT to stop (User_Requested_Stop) when the stall rule holds."""
-
-    def __init__(self, nlp: FitNLP):
-        ca.Callback.__init__(self)
-        self.nx, self.ng = nlp.z.numel(), nlp.g.numel()
-        self.true_cost = ca.Function("fit_cost", [nlp.z], [nlp.cost])
-        self.best_f, self.best_z, self.best_it, self.history = math.inf, None, -1, []
-        self.construct("fit_recorder", {})
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "stop"
-
-    def get_sparsity_in(self, i):
-        size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng}.get(ca.nlpsol_out(i))
-        return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        f, g = float(self.true_cost(arg[0])), np.asarray(arg[2]).ravel()
-        if np.isfinite(f) and g.min() >= -FEASIBLE_TOL and f < self.best_f:
-            self.best_f, self.best_z, self.best_it = f, np.asarray(arg[0]).ravel().copy(), len(self.history)
-        self.history.append(self.best_f)
-        k = len(self.history) - 1
-        stalled = k >= STALL_ITERATIONS and self.history[k - STALL_ITERATIONS] - self.best_f <= STALL_RTOL * abs(
-            self.history[k - STALL_ITERATIONS])
-        return [1 if stalled and math.isfinite(self.best_f) else 0]
+def _lm_functions(nlp: FitNLP):
+    """CasADi Functions of the LM loop: value(z) -> (cost, min clearance) and
+    step(z, lambda) -> (dz, predicted decrease), the damped Gauss-Newton step
+    (J'J + lambda D) dz = -J'r with Marquardt's D = diag(J'J) (floored)."""
+    r, z = nlp.residuals, nlp.z
+    J = ca.jacobian(r, z)
+    A, grad = ca.mtimes(J.T, J), ca.mtimes(J.T, r)
+    d = ca.diag(A)
+    D = ca.diag(ca.fmax(d, 1e-6 * ca.mmax(d) + 1e-300))
+    lam = ca.MX.sym("lambda")
+    dz = -ca.solve(A + lam * D, grad)
+    predicted = -2 * ca.dot(grad, dz) - ca.dot(dz, ca.mtimes(A, dz))
+    value = ca.Function("fit_value", [z], [nlp.cost, ca.mmin(nlp.g)])
+    step = ca.Function("fit_step", [z, lam], [dz, predicted])
+    return value, step
 
 
 def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y: bool = False,
                          mu: float = 0.2, radius0: float = 10.0, x_init: float | None = None,
-                         steps: int | None = None, max_iter: int = 300,
-                         hessian: str = "limited-memory") -> FitResult:
+                         steps: int | None = None, max_iter: int = 500) -> FitResult:
     """Place ``n`` pseudo-obstacles so the scenario's APF path matches the reference
     path (x(y), e.g. the OCP's).  Obstacles start evenly spread in y over the
     stream, at ``x_init`` (default: midway between start and goal), radius
     ``radius0`` (shrunk where the path would enter them, :func:`feasible_start`);
     radii are kept in [1, 50] m and the path outside every obstacle.
 
-    IPOPT minimises the cost divided by its start value.  The fit returned is the best
-    feasible iterate by the true cost, so never worse than the start.  It stops on the
-    first of: IPOPT's KKT tolerance ``KKT_TOL`` (``stop = "kkt"``), the stall rule
-    (``"stall"``), ``max_iter`` (``"iteration_cap"``)."""
+    The cost is a sum of squares, so the fit is Levenberg-Marquardt on the rollout's exact
+    Jacobian: a trial step is accepted only if it keeps the path outside every obstacle
+    and lowers the cost, so every iterate is a valid fit and the last is the best seen,
+    never worse than the start.  It stops at the first rule of ``CONVERGED`` that holds
+    (FitResult.stop), or at ``max_iter``."""
     tic = time.perf_counter()
     nlp = fit_nlp(scenario, reference_x, reference_y, n, free_y, mu, radius0, x_init, steps)
-    z0 = feasible_start(nlp)
-    f0 = float(ca.Function("f", [nlp.z], [nlp.cost])(z0))
-    scale = 1.0 / max(f0, 1e-12)
-    recorder = _Recorder(nlp)
-    import os
-    tau = float(os.environ.get("FIT_TAU", "0"))
-    if tau > 0:
-        prob = {"x": nlp.z, "f": nlp.cost * scale - tau * ca.sum1(ca.log(nlp.g / (1 + nlp.g))), "g": nlp.g}
-    else:
-        prob = {"x": nlp.z, "f": nlp.cost * scale, "g": nlp.g}
-    solver = ca.nlpsol("fit", "ipopt", prob, {
-        "print_time": False, "iteration_callback": recorder, "ipopt": {
-            "print_level": 0, "sb": "yes", "hessian_approximation": hessian, "max_iter": max_iter,
-            "tol": KKT_TOL, "acceptable_iter": 0}})
+    value, step = _lm_functions(nlp)
+    z = feasible_start(nlp)
+    f0, clear0 = (float(v) for v in value(z))
     build_s = time.perf_counter() - tic
     tic = time.perf_counter()
-    solver(x0=z0, lbx=nlp.lbz, ubx=nlp.ubz, lbg=0.0, ubg=np.inf)
+    f, lam, stop, it = f0, 1e-3, "iteration_cap", 0
+    if not clear0 >= 0:
+        stop = "infeasible_start"
+    while stop == "iteration_cap" and it < max_iter:
+        it += 1
+        while True:
+            dz, predicted = step(z, lam)
+            trial = np.clip(z + np.asarray(dz).ravel(), nlp.lbz, nlp.ubz)
+            f_trial, clear = (float(v) for v in value(trial))
+            if np.isfinite(f_trial) and clear >= 0 and f_trial < f:
+                break
+            lam *= 4.0
+            if lam > LAMBDA_MAX:
+                stop = "no_descent"
+                break
+        if stop != "iteration_cap":
+            break
+        moved = np.max(np.abs(trial - z) / np.maximum(np.abs(z), 1.0))
+        decrease = (f - f_trial) / f
+        z, f, lam = trial, f_trial, max(lam / 3.0, 1e-12)
+        if decrease <= FTOL:
+            stop = "cost_decrease"
+        elif moved <= XTOL:
+            stop = "step"
     solve_s = time.perf_counter() - tic
-    stats = solver.stats()
-    status = str(stats.get("return_status", ""))
-    stop = STOPS.get(status, status)
-    best = recorder.best_z if recorder.best_z is not None else z0
-    cost = recorder.best_f if recorder.best_z is not None else f0
-    return FitResult(nlp.obstacles(best), float(cost), f0, stop in ("kkt", "kkt_acceptable", "stall"),
-                     int(stats["iter_count"]), build_s, solve_s, free_y, status, stop, recorder.best_it)
+    return FitResult(nlp.obstacles(z), f, f0, stop in CONVERGED, it, build_s, solve_s, free_y,
+                     "Levenberg-Marquardt", stop)
 
 
 def _nominal_time(scenario) -> float:

@@ -257,3 +257,15 @@ def test_contact_is_judged_on_the_resimulated_path_not_on_chords_between_nodes()
     on_path = sc.replace(islands=(Island(center=tuple(path_mid), radius=sag / 3),))
     r = ocp_result(build_ocp(on_path), best, sols)
     assert r.status == "collision" and "re-simulated" in r.message
+
+
+def test_the_cli_refuses_a_start_within_the_margin_with_exit_2(tmp_path):
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", "apf_ocp", "solve", str(ROOT / "problems" / "thesis" / "motorboat.toml"),
+                           "--method", "ocp", "--set", "islands=[{center=[80.0,5.1],radius=5.0}]",
+                           "--json", str(tmp_path / "r.json")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "mission.start" in proc.stderr and "mission.island_margin" in proc.stderr
+    assert not (tmp_path / "r.json").exists()

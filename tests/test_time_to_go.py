@@ -433,7 +433,7 @@ def test_the_default_grid_resolves_the_narrowest_water():
     sc = two_islands(6.0)
     assert narrowest_water(sc) == pytest.approx(6.0, abs=1e-3)
     assert grid_spacing(sc, default_bounds(sc)) == pytest.approx(6.0 / 8, rel=1e-3)
-    assert grid_spacing(two_islands(6.0, cells_across=4), box) == pytest.approx(1.5, rel=1e-3)
+    assert grid_spacing(two_islands(6.0, cells_across=5), box) == pytest.approx(1.2, rel=1e-3)
     assert grid_spacing(two_islands(6.0, resolution=2.0), box) == 2.0  # the key wins
     assert narrowest_water(boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))) is None  # open water
 
