@@ -16,7 +16,7 @@ from .cli_solve import cmd_plot, cmd_solve
 from .cli_support import check_output_folder, check_output_path, log, probe, progress
 
 _progress = progress  # its old name (tests, scripts)
-from .errors import ScenarioError, caused_by_interrupt, still_building
+from .errors import CtrlC, ScenarioError, caused_by_interrupt, still_building
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -225,13 +225,28 @@ def main(argv=None) -> int:
     return code
 
 
+def _unraisable(hook):
+    """``sys.unraisablehook`` that keeps quiet about a KeyboardInterrupt raised inside a
+    ``__del__`` or a weakref callback (Python prints those with a traceback)."""
+    def quiet(info):
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            hook(info)
+    return quiet
+
+
 def run(argv=None) -> int:
-    """The command named in ``argv``; its exit code."""
+    """The command named in ``argv``; its exit code.  While it runs, Ctrl-C raises
+    KeyboardInterrupt, and again each second until the command has stopped: a press that
+    a C++ call or a ``__del__`` swallowed is not lost."""
+    hook, sys.unraisablehook = sys.unraisablehook, _unraisable(sys.unraisablehook)
+    stop = CtrlC(stop=True, again_s=1.0)
     try:
         args = _parser().parse_args(argv)
         commands = {"solve": cmd_solve, "plot": cmd_plot, "reproduce": cmd_reproduce, "bench": cmd_bench, "codegen": cmd_codegen,
                     "sweep": cmd_sweep, "sweep-report": cmd_sweep_report}
-        return commands[args.command](args)
+        code = commands[args.command](args)
+        stop.restore()
+        return interrupted() if stop.pressed and code != EXIT_INTERRUPTED else code
     except SystemExit as stop:  # --help, --version
         return stop.code if isinstance(stop.code, int) else EXIT_OK
     except ScenarioError as err:
@@ -247,6 +262,9 @@ def run(argv=None) -> int:
         print(f"failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
               "(set APF_OCP_DEBUG=1 for the traceback)", file=sys.stderr)
         return EXIT_NOT_CONVERGED
+    finally:
+        stop.restore()
+        sys.unraisablehook = hook
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -49,21 +49,34 @@ class CtrlC:
     ``pressed`` is how the caller knows).  As a context manager it restores the
     previous handler on exit and raises KeyboardInterrupt when a press was swallowed."""
 
-    def __init__(self, stop: bool = False):
+    def __init__(self, stop: bool = False, again_s: float | None = None):
+        """``again_s`` [s]: after a press, raise KeyboardInterrupt again every
+        ``again_s`` seconds until restored, in case a C++ call or a ``__del__`` swallowed
+        it (the command line's own, which ends the process)."""
         import signal
         import threading
-        self.pressed, self.stop, self._previous = False, stop, None
+        self.pressed, self.stop, self.again_s, self._previous, self._timer = False, stop, again_s, None, None
         if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not \
                 signal.SIG_IGN:
             self._previous = signal.signal(signal.SIGINT, self._press)
 
     def _press(self, signum, frame):
+        import _thread
+        import threading
         self.pressed = True
+        if self.again_s is not None and self._previous is not None:
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(self.again_s, _thread.interrupt_main)
+            self._timer.daemon = True
+            self._timer.start()
         if self.stop:
             raise KeyboardInterrupt
 
     def restore(self) -> None:
         import signal
+        if self._timer is not None:
+            self._timer.cancel()
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None

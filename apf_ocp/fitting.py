@@ -4,8 +4,11 @@ The thesis placed n pseudo-obstacles (ellipse repulsions, Listing B.1) so that
 the APF trajectory matches the OCP trajectory, by optimising their radii and x
 (fixed y) or radii, x and y (free y); each of its runs took over 300 s.  Here
 the whole closed-loop rollout, APF law and plant, is one CasADi graph
-(``mapaccum`` over a step Function), so the matching cost has exact gradients
-through every step and IPOPT solves the fit directly.
+(``mapaccum`` over a step Function), so the matching cost has exact derivatives
+through every step.  The cost is a sum of squares, and the fit is a projected
+Levenberg-Marquardt on the rollout's exact Jacobian that accepts only feasible
+steps which lower it (:func:`fit_pseudo_obstacles`): it never returns worse than
+its start and stops by a documented rule (``CONVERGED``), not at the iteration cap.
 
 Matching cost: sum over rollout steps of w_k (x_k - x_ref(y_k))^2, where x_ref is
 the OCP path as x(y) and w_k a smooth cut-off at the far bank (the run ends
@@ -31,11 +34,11 @@ from .vehicles import Motorboat, Sailboat
 
 @dataclass
 class FitResult:
-    obstacles: list          # [(radius, x, y), ...]
-    cost: float
-    initial_cost: float
-    success: bool
-    iterations: int
+    obstacles: list          # [(radius, x, y), ...] [m]
+    cost: float              # the matching cost of the fit returned [m^2]
+    initial_cost: float      # ... of its (feasible) start [m^2]; cost <= initial_cost
+    success: bool            # a rule of CONVERGED stopped it
+    iterations: int          # accepted LM steps
     build_s: float
     solve_s: float
     free_y: bool
@@ -92,15 +95,20 @@ def rollout_function(scenario, n: int, steps: int, mu: float = 0.2) -> ca.Functi
     return ca.Function("apf_rollout", [x0, pm], [ca.horzcat(x0, X)], ["x0", "p"], ["X"])
 
 
-#: the fit's stopping rules (Levenberg-Marquardt, :func:`fit_pseudo_obstacles`): an accepted
-#: step lowers the cost by less than FTOL relative ("cost_decrease"), or moves z by less than
-#: XTOL relative ("step"), or no feasible step lowers the cost even at damping LAMBDA_MAX
-#: ("no_descent": a local minimum to the precision the rollout allows); else max_iter
-#: ("iteration_cap")
-FTOL = 1e-8
+#: the fit's stopping rules (:func:`fit_pseudo_obstacles`), first to hold wins (FitResult.stop):
+#: "cost_decrease": the last WINDOW iterations lowered the LM objective by less than FTOL
+#: (relative); "step": an accepted step moved every variable by less than XTOL (relative, or
+#: absolute below 1); "no_descent": no step lowers it even at damping LAMBDA_MAX (a local
+#: minimum to the precision of the rollout).  Otherwise the fit ends at max_iter
+#: ("iteration_cap", not converged).
+FTOL = 1e-3
+WINDOW = 20
 XTOL = 1e-9
 LAMBDA_MAX = 1e10
 CONVERGED = ("cost_decrease", "step", "no_descent")
+#: weight [m^2] of the barrier that keeps the LM steps off the obstacles' walls: the residual
+#: sqrt(BARRIER) log((g + 0.05) / g) per step and obstacle, g = d - 1.05 >= 0 the clearance
+BARRIER = 1.0
 
 
 @dataclass
@@ -185,19 +193,25 @@ def feasible_start(nlp: FitNLP, shrink: float = 0.8, tries: int = 40) -> np.ndar
 
 
 def _lm_functions(nlp: FitNLP):
-    """CasADi Functions of the LM loop: value(z) -> (cost, min clearance) and
-    step(z, lambda) -> (dz, predicted decrease), the damped Gauss-Newton step
-    (J'J + lambda D) dz = -J'r with Marquardt's D = diag(J'J) (floored)."""
-    r, z = nlp.residuals, nlp.z
+    """CasADi Functions of the LM loop, r the matching residuals and the barrier's:
+    value(z) -> (sum r^2, min clearance, matching cost [m^2]) and step(z, lambda) -> dz,
+    the damped Gauss-Newton step (J'J + lambda D) dz = -J'r, D = diag(J'J) (Marquardt,
+    floored at 1e-6 of its largest entry), over the variables not held on a bound."""
+    z = nlp.z
+    r = ca.vertcat(nlp.residuals, math.sqrt(BARRIER) * ca.log((nlp.g + 0.05) / ca.fmax(nlp.g, 1e-300)))
     J = ca.jacobian(r, z)
     A, grad = ca.mtimes(J.T, J), ca.mtimes(J.T, r)
-    d = ca.diag(A)
-    D = ca.diag(ca.fmax(d, 1e-6 * ca.mmax(d) + 1e-300))
     lam = ca.MX.sym("lambda")
-    dz = -ca.solve(A + lam * D, grad)
-    predicted = -2 * ca.dot(grad, dz) - ca.dot(dz, ca.mtimes(A, dz))
-    value = ca.Function("fit_value", [z], [nlp.cost, ca.mmin(nlp.g)])
-    step = ca.Function("fit_step", [z, lam], [dz, predicted])
+    # a variable on a bound that the gradient pushes outwards stays there (projected LM)
+    lo, hi = ca.DM(nlp.lbz), ca.DM(nlp.ubz)
+    free = 1 - ca.logic_or(ca.logic_and(z <= lo, grad > 0), ca.logic_and(z >= hi, grad < 0))
+    M = ca.diag(free)
+    Am, gm = ca.mtimes([M, A, M]), free * grad
+    d = ca.diag(Am)
+    D = ca.diag(ca.fmax(d, 1e-6 * ca.mmax(d) + 1e-300))
+    dz = -ca.solve(Am + lam * D + ca.diag(1 - free), gm)
+    value = ca.Function("fit_value", [z], [ca.sumsqr(r), ca.mmin(nlp.g), nlp.cost])
+    step = ca.Function("fit_step", [z, lam], [dz])
     return value, step
 
 
@@ -211,27 +225,30 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
     radii are kept in [1, 50] m and the path outside every obstacle.
 
     The cost is a sum of squares, so the fit is Levenberg-Marquardt on the rollout's exact
-    Jacobian: a trial step is accepted only if it keeps the path outside every obstacle
-    and lowers the cost, so every iterate is a valid fit and the last is the best seen,
-    never worse than the start.  It stops at the first rule of ``CONVERGED`` that holds
-    (FitResult.stop), or at ``max_iter``."""
+    Jacobian, with a log barrier (``BARRIER``) that keeps its steps off the obstacles'
+    walls.  A trial step is accepted only if it keeps the path outside every obstacle
+    and lowers the objective, so every iterate is a valid fit; the one returned is the
+    best by the matching cost, never worse than the start.  It stops at the first rule
+    of ``CONVERGED`` that holds (FitResult.stop), or at ``max_iter`` accepted steps.
+    Two runs whose inputs differ in the last bits (another CPU's SIMD paths) end at
+    the same cost to about FTOL."""
     tic = time.perf_counter()
     nlp = fit_nlp(scenario, reference_x, reference_y, n, free_y, mu, radius0, x_init, steps)
     value, step = _lm_functions(nlp)
     z = feasible_start(nlp)
-    f0, clear0 = (float(v) for v in value(z))
+    f, clearance, cost0 = (float(v) for v in value(z))
     build_s = time.perf_counter() - tic
     tic = time.perf_counter()
-    f, lam, stop, it = f0, 1e-3, "iteration_cap", 0
-    if not clear0 >= 0:
-        stop = "infeasible_start"
+    best_z, best_cost = z, cost0
+    lam, stop, it, history = 1e-3, "iteration_cap", 0, [f]
+    if not clearance >= 0:
+        stop = "infeasible_start"  # the path runs through an obstacle even at radius 1 m
     while stop == "iteration_cap" and it < max_iter:
         it += 1
-        while True:
-            dz, predicted = step(z, lam)
-            trial = np.clip(z + np.asarray(dz).ravel(), nlp.lbz, nlp.ubz)
-            f_trial, clear = (float(v) for v in value(trial))
-            if np.isfinite(f_trial) and clear >= 0 and f_trial < f:
+        while True:  # damp the Gauss-Newton step until it is feasible and lowers the objective
+            trial = np.clip(z + np.asarray(step(z, lam)).ravel(), nlp.lbz, nlp.ubz)
+            f_trial, clearance, cost = (float(v) for v in value(trial))
+            if np.isfinite(f_trial) and clearance >= 0 and f_trial < f:
                 break
             lam *= 4.0
             if lam > LAMBDA_MAX:
@@ -240,14 +257,16 @@ def fit_pseudo_obstacles(scenario, reference_x, reference_y, n: int = 3, free_y:
         if stop != "iteration_cap":
             break
         moved = np.max(np.abs(trial - z) / np.maximum(np.abs(z), 1.0))
-        decrease = (f - f_trial) / f
         z, f, lam = trial, f_trial, max(lam / 3.0, 1e-12)
-        if decrease <= FTOL:
+        history.append(f)
+        if cost < best_cost:  # the best iterate by the matching cost itself
+            best_z, best_cost = z, cost
+        if len(history) > WINDOW and history[-1 - WINDOW] - f <= FTOL * history[-1 - WINDOW]:
             stop = "cost_decrease"
         elif moved <= XTOL:
             stop = "step"
     solve_s = time.perf_counter() - tic
-    return FitResult(nlp.obstacles(z), f, f0, stop in CONVERGED, it, build_s, solve_s, free_y,
+    return FitResult(nlp.obstacles(best_z), best_cost, cost0, stop in CONVERGED, it, build_s, solve_s, free_y,
                      "Levenberg-Marquardt", stop)
 
 

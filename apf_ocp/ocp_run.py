@@ -15,7 +15,7 @@ from .model import Model
 from .ocp_problem import CHECK_SUBSTEPS, PROPAGATE_SPLIT, OCPProblem, build_ocp
 from .ocp_search import seed_build_s, solve_problem
 from .results import Result
-from .simulate import ENDINGS, Law, build_result, goal_state, initial_state, simulate
+from .simulate import ENDINGS, Law, arrives_too_fast, build_result, goal_state, initial_state, simulate
 from .transcription import Solution
 
 
@@ -66,7 +66,7 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     knows = settings.knowledge_scale if sc.planner_current is None else -1.0  # a forecast is not the truth
     plan_is_model = knows == 1.0 and settings.discretization == "rk4"
     roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
-    arrived = check["position_error"] <= mission.goal_tol and check["ground_speed_error"] <= mission.speed_tol
+    arrived = check["position_error"] <= mission.goal_tol and not arrives_too_fast(sc, check["ground_speed_error"])
     status, message, prefix = None, "", ""
     if not best.success:
         status = "infeasible" if "nfeasible" in best.return_status else "not_converged"
@@ -106,8 +106,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
             status, message = "converged", f"solver: {best.return_status}"
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
-             "resimulated": {"x": roll.states[:, 0].tolist(), "y": roll.states[:, 1].tolist(),
-                             "ended": roll.ended},  # the plan on the plant
+             "resimulated": {"x": truth[:, 0].tolist(), "y": truth[:, 1].tolist(),  # the plan on the plant,
+                             "ended": roll.ended},  # at the nodes; how its replay on the plant ended
              "starts": [{"guess": s.extra.get("guess", "given"), "t_f": s.t_f, "success": s.success,
                          "iterations": s.iterations, "solve_s": s.solve_s, "status": s.return_status}
                         for s in sols],

@@ -202,7 +202,7 @@ def section_table_3_5(ctx: Context) -> str:
     for (n, free_y), case in fits.items():
         fit, y = case["fit"], "free" if free_y else "fixed"
         for i, (t_obs, o) in enumerate(zip(thesis[f"n_{n}_{y}_y"], fit.obstacles)):
-            once = [f"{fit.initial_cost:.0f} -> {fit.cost:.0f} ({fit.status}, {fit.iterations} it)",
+            once = [f"{fit.initial_cost:.0f} -> {fit.cost:.0f} ({fit.iterations} it, stop: {fit.stop})",
                     f"{fit.build_s + fit.solve_s:.2f} s", f"{case['result'].final_state['x']:.1f}"]
             rows.append([f"n = {n}, {y} y" if i == 0 else "", str(i + 1), ", ".join(f"{v:g}" for v in t_obs),
                          f"{o[0]:.2f}, {o[1]:.2f}, {o[2]:.2f}"] + (once if i == 0 else ["", "", ""]))
@@ -216,7 +216,8 @@ def section_table_3_5(ctx: Context) -> str:
                       fig, labels=labels, title="Figs. 3.15-3.16 analogue: pseudo-obstacles fitted to the OCP path "
                       f"(n = {shown[0]} {'free' if shown[1] else 'fixed'} y drawn)")
     notes = fill_note("table_3_5", mu=s["mu"], Q=matrix_text(sc.apf.Q), thesis_run_time=thesis["run_time_s_lower_bound"],
-                  x_init=s["x_init"], radius0=s["radius0"])
+                  x_init=s["x_init"], radius0=s["radius0"], window=s["stopping"]["window"],
+                  ftol_percent=100 * s["stopping"]["ftol"], xtol=s["stopping"]["xtol"])
     return md_section("Table 3.5: Pseudo-obstacle optimization summary", table, notes,
                     figures=[("Figs. 3.15-3.16 analogue", fig)])
 

@@ -192,7 +192,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
                 break
             if mission.finish == "goal" or law.stops_at_goal:
                 speed = float(np.linalg.norm(np.asarray(model.ground_velocity(x, u, t)).ravel() - goal_velocity))
-                if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and speed <= mission.speed_tol:
+                if np.linalg.norm(x[:2] - goal) <= mission.goal_tol and not arrives_too_fast(scenario, speed, mission):
                     roll.ended = "goal"
                     break
         else:
@@ -287,7 +287,8 @@ def build_result(method: str, model: Model, t, states, controls, control_t, *, b
     mission = scenario.mission
     m = metrics(model, states, controls, t)
     if status is None:
-        ok = m["position_error"] <= mission.goal_tol and m["final_speed"] <= mission.speed_tol
+        fast = arrives_too_fast(scenario, m["final_speed"])
+        ok = m["position_error"] <= mission.goal_tol and not fast
         if ended in ENDINGS:
             status = ended
         elif ok:
@@ -298,7 +299,7 @@ def build_result(method: str, model: Model, t, states, controls, control_t, *, b
             if m["position_error"] > mission.goal_tol:
                 why.append(f"ended {beyond(m['position_error'], mission.goal_tol)} m from the goal > goal_tol "
                            f"{mission.goal_tol:g} m")
-            if m["final_speed"] > mission.speed_tol:
+            if fast:
                 why.append(f"final speed {beyond(m['final_speed'], mission.speed_tol)} m/s > speed_tol "
                            f"{mission.speed_tol:g} m/s")
             if ended == "t_max":
@@ -323,6 +324,14 @@ def build_result(method: str, model: Model, t, states, controls, control_t, *, b
                   trajectory=trajectory, controls=ctrl, message=message or f"ended at {ended}",
                   counters=dict(counters or {}), settings=dict(settings or {}), extra=dict(extra or {}),
                   warnings=list(warnings), **m)
+
+
+def arrives_too_fast(scenario, ground_speed_error: float, mission=None) -> bool:
+    """The speed half of the one arrival rule: the final ground velocity is more than
+    ``speed_tol`` [m/s] from ``mission.goal_velocity``.  A vehicle without a velocity state
+    (its speed through the water is fixed) cannot stop, so only its position is judged."""
+    mission = mission or scenario.mission
+    return scenario.vehicle.has_velocity_state and ground_speed_error > mission.speed_tol
 
 
 def beyond(value: float, limit: float) -> str:

@@ -41,12 +41,15 @@ def narrowest_water(scenario) -> float | None:
     gaps = [] if scenario.width is None else [scenario.width]
     a = np.linspace(0.0, 2 * math.pi, SHORE_POINTS, endpoint=False)
     circle = np.column_stack([np.cos(a), np.sin(a)])
-    shores = [np.asarray(i.center) + circle @ np.linalg.inv(i.matrix).T for i in scenario.islands]
+    islands = scenario.islands
+    shores = [np.asarray(i.center) + circle @ np.linalg.inv(i.matrix).T for i in islands]
     for k, shore in enumerate(shores):
         if scenario.width is not None:
             gaps += [shore[:, 1].min(), scenario.width - shore[:, 1].max()]
-        for other in shores[k + 1:]:
-            gaps.append(np.sqrt(((shore[:, None, :] - other[None, :, :]) ** 2).sum(-1)).min())
+        for j in range(k + 1, len(shores)):
+            if (islands[j].level(shore) < 1.0).any() or (islands[k].level(shores[j]) < 1.0).any():
+                continue  # they overlap: no water between them
+            gaps.append(np.sqrt(((shore[:, None, :] - shores[j][None, :, :]) ** 2).sum(-1)).min())
     gaps = [float(g) for g in gaps if g > 0]
     return min(gaps) if gaps else None
 
@@ -75,7 +78,8 @@ def grid_spacing(scenario, bounds, resolution: float | None = None) -> float:
     if given is not None:
         raise ScenarioError(f"a {given:g} m grid on the field's {x1 - x0:g} x {y1 - y0:g} m box has {nodes} nodes, "
                             f"more than time_to_go.max_cells = {settings.max_cells} (the HJB solve takes about "
-                            "0.2 ms and 3 kB a node): use a coarser resolution or raise max_cells", key, scenario.source)
+                            "0.2 ms and 3 kB a node): use a coarser resolution or raise max_cells", key,
+                            scenario.source)
     coarse = h
     while (round((x1 - x0) / coarse) + 1) * (round((y1 - y0) / coarse) + 1) > settings.max_cells:
         coarse *= 1.05

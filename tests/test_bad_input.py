@@ -408,3 +408,15 @@ def test_ctrl_c_inside_a_casadi_call_still_exits_130(monkeypatch, capsys):
     monkeypatch.setattr(apf_ocp.api, "solve", wrapped)
     assert cli.main(["solve", MOTOR, "--quiet"]) == cli.EXIT_INTERRUPTED
     assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sets, problem", [
+    (["time_to_go.resolution=-1"], "must not be negative"),
+    (["time_to_go.resolution=0.05", "apf.attractive=time_to_go"], "more than time_to_go.max_cells = 100000"),
+])
+def test_a_bad_time_to_go_resolution_is_exit_2_naming_the_key(sets, problem):
+    """time_to_go.resolution: negative at load time; a grid beyond max_cells when the
+    field is computed (before any solve), both exit 2 with the key named."""
+    proc = run_cli("solve", MOTOR, "--method", "apf", *[a for s in sets for a in ("--set", s)])
+    assert proc.returncode == 2, proc.stderr
+    assert "time_to_go.resolution" in proc.stderr and problem in proc.stderr and "Traceback" not in proc.stderr

@@ -102,17 +102,73 @@ def test_rollout_derivative_matches_central_differences(sailboat):
 
 # ------------------------------------------------------------------ Table 3.5's fit
 
-def test_fit_n3_fixed_y_improves_the_match(sailboat_fit):
+def _cost_at(sc, ocp, fit, n, free_y):
+    """The matching cost of ``fit``'s obstacles, evaluated afresh [m^2]."""
+    nlp = fitting.fit_nlp(sc, ocp.trajectory["x"], ocp.trajectory["y"], n=n, free_y=free_y)
+    z = np.ravel([o if free_y else o[:2] for o in fit.obstacles])
+    return float(ca.Function("cost", [nlp.z], [nlp.cost])(z))
+
+
+def test_fit_n3_fixed_y_halves_the_cost_and_converges(sailboat, sailboat_fit):
+    """Table 3.5's n = 3 fixed-y fit: at most half its start cost, stopped by a
+    convergence rule (not the iteration cap), and the cost it reports is its obstacles'."""
+    sc, _ = sailboat
     ocp, fit = sailboat_fit
     assert fit.free_y is False
-    assert fit.cost < fit.initial_cost
+    assert fit.cost <= 0.5 * fit.initial_cost
+    assert fit.stop in fitting.CONVERGED and fit.success
     assert len(fit.obstacles) == 3
     radii = np.array([o[0] for o in fit.obstacles])
-    # radii are bounded to [1, 50] m (IPOPT may sit on a bound within its 1e-8 relaxation)
-    assert np.all(radii >= 1.0 - 1e-6) and np.all(radii <= 50.0 + 1e-6)
-    assert [o[2] for o in fit.obstacles] == [0.0, 100.0, 200.0]
+    assert np.all(radii >= 1.0) and np.all(radii <= 50.0)
+    assert [o[2] for o in fit.obstacles] == [0.0, 100.0, 200.0]  # fixed y: linspace's exact values
+    assert _cost_at(sc, ocp, fit, 3, False) == pytest.approx(fit.cost, rel=1e-9)
     d = fit.to_dict()
     assert d["obstacles"] == [list(map(float, o)) for o in fit.obstacles]
+    assert (d["stop"], d["iterations"], d["initial_cost"]) == (fit.stop, fit.iterations, fit.initial_cost)
+
+
+def test_fit_starts_feasible_and_never_ends_worse(sailboat, sailboat_fit):
+    """The start is a valid fit (the path clears every obstacle) and its cost is the one
+    reported; capped at 0 or 3 steps the fit returns no worse than that start, and says
+    the cap stopped it."""
+    sc, _ = sailboat
+    ocp, fit = sailboat_fit
+    nlp = fitting.fit_nlp(sc, ocp.trajectory["x"], ocp.trajectory["y"], n=3)
+    z0 = fitting.feasible_start(nlp)
+    assert float(ca.mmin(ca.Function("g", [nlp.z], [nlp.g])(z0))) >= 0
+    assert float(ca.Function("cost", [nlp.z], [nlp.cost])(z0)) == pytest.approx(fit.initial_cost, rel=1e-9)
+    for cap in (0, 3):
+        capped = fitting.fit_pseudo_obstacles(sc, ocp.trajectory["x"], ocp.trajectory["y"], n=3, max_iter=cap)
+        assert capped.initial_cost == pytest.approx(fit.initial_cost, rel=1e-9)
+        assert capped.cost <= capped.initial_cost
+        assert (capped.stop, capped.success, capped.iterations) == ("iteration_cap", False, cap)
+    assert capped.cost < capped.initial_cost  # three feasible descent steps
+
+
+def test_fit_is_the_same_when_the_reference_moves_by_an_ulp(sailboat, sailboat_fit):
+    """Another CPU's SIMD paths change the reference path in its last bits; a pytest
+    process cannot switch them (tools/test-other-cpus runs the suite each way), so this
+    moves every reference x by one ulp: the fit must end at the same cost, to its
+    stopping tolerance FTOL, and the same obstacles to a millimetre."""
+    sc, _ = sailboat
+    ocp, fit = sailboat_fit
+    moved_x = np.nextafter(np.asarray(ocp.trajectory["x"]), np.inf)
+    again = fitting.fit_pseudo_obstacles(sc, moved_x, ocp.trajectory["y"], n=3)
+    assert again.stop in fitting.CONVERGED
+    assert again.cost == pytest.approx(fit.cost, rel=fitting.FTOL)
+    np.testing.assert_allclose(np.array(again.obstacles), np.array(fit.obstacles), rtol=0, atol=1e-3)
+
+
+def test_fit_n3_free_y_halves_the_cost_and_converges(sailboat, sailboat_fit):
+    sc, _ = sailboat
+    ocp, _ = sailboat_fit
+    fit = fitting.fit_pseudo_obstacles(sc, ocp.trajectory["x"], ocp.trajectory["y"], n=3, free_y=True)
+    assert fit.free_y is True
+    assert fit.cost <= 0.5 * fit.initial_cost
+    assert fit.stop in fitting.CONVERGED and fit.success
+    assert _cost_at(sc, ocp, fit, 3, True) == pytest.approx(fit.cost, rel=1e-9)
+    for radius, _, y in fit.obstacles:
+        assert 1.0 <= radius <= 50.0 and -50.0 <= y <= 250.0
 
 
 def test_fitted_obstacles_steer_the_apf_towards_the_goal(sailboat, sailboat_fit):

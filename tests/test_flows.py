@@ -267,12 +267,23 @@ def test_the_reader_rejects_what_it_cannot_use(tmp_path):
 
 
 def test_the_shipped_sample_data_are_what_the_writer_writes(tmp_path):
+    """The shipped files are the writer's formulas sampled again, to the rounding of the
+    stored type: NumPy's sin, cos and exp differ in the last bits between SIMD paths
+    (AVX-512, AVX2, ...), and a float64 value a few ulps off can round to the
+    neighbouring float32.  So each value may differ by a few ulps of its type, relative,
+    or of the field's largest magnitude near zero (where sin(pi) ~ 1e-16 is noise)."""
     datasets.write_samples(tmp_path)
     for name in datasets.SAMPLES:
         shipped, fresh = (xr.open_dataset(p / name, engine="scipy", decode_times=False) for p in (DATA, tmp_path))
         with shipped, fresh:
             for var in ("u", "v"):
-                np.testing.assert_array_equal(shipped[var].values, fresh[var].values)
+                a, b = shipped[var].values, fresh[var].values
+                assert a.dtype == b.dtype and a.shape == b.shape
+                eps = np.finfo(a.dtype).eps
+                scale = max(float(np.max(np.abs(b))), 1.0)
+                np.testing.assert_allclose(a, b, rtol=4 * eps, atol=4 * eps * scale, err_msg=f"{name}: {var}")
+            for coord in shipped.coords:  # grids from arange / linspace
+                np.testing.assert_allclose(shipped[coord].values, fresh[coord].values, rtol=1e-12, atol=0)
         assert (DATA / name).stat().st_size < 1e6
 
 

@@ -295,6 +295,34 @@ def test_local_dask_sweep_stops_its_workers_without_a_traceback(tmp_path):
     assert left == [], "Dask processes outlived the sweep"
 
 
+def test_a_sweep_on_a_scheduler_stops_without_a_traceback(tmp_path):
+    pytest.importorskip("distributed")
+    import socket
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    worker = [sys.executable, "-m", "distributed.cli.dask_worker"]
+    procs = [subprocess.Popen(dask + ["--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
+    try:
+        procs.append(subprocess.Popen(worker + [address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        out = tmp_path / "sweep"
+        cmd = Command(["sweep", _study(tmp_path), "--out", out, "--executor", "dask", "--scheduler", address],
+                      tmp_path)
+        results = out / "results.jsonl"
+        cmd.wait_for(lambda: results.exists() and results.read_bytes().count(b"\n") == 1)
+        cmd.interrupt()
+        cmd.check_interrupted()
+        _sweep_checks(tmp_path, out)
+    finally:
+        for proc in procs:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(30)
+
+
 def _session(proc: Path):
     try:
         return int((proc / "stat").read_text().rsplit(")", 1)[1].split()[4])

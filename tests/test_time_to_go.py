@@ -100,7 +100,7 @@ def test_the_characteristic_path_goes_round_an_island_in_about_t_of_a():
     dense = np.column_stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])])
     assert sc.islands[0].level(dense).min() > 1.0
     T_A = ttg(*sc.start)
-    assert abs(t[-1] - T_A) <= 0.03 * T_A  # measured 28.38 s against T(A) = 28.34 s at 1.2 m
+    assert abs(t[-1] - T_A) <= 0.03 * T_A  # measured 28.40 s against T(A) = 28.33 s (28.38 / 28.34 at 1.2 m)
 
 
 def test_the_interpolant_goes_through_the_grid_values_with_a_gradient():
@@ -319,8 +319,10 @@ def test_the_capture_ocp_ends_on_the_finish_line_and_its_steps_fill_one_hybrid_s
                                          capture.guess(x, rh.nlp.pack(*plan), rh.nlp, left))
     assert controls is not None and iterations > 0
     states, relaxed, T = capture.nlp.unpack(capture.last)
-    np.testing.assert_allclose(states[-1], [sc.goal[0], finish_line(sc), 0.0, CROSSING_SPEED * sc.mission.speed_tol],
-                               atol=1e-6)
+    # the goal velocity is over the ground: the velocity through the water plus the current there
+    ground = states[-1][2:4] + np.asarray(rh.planner.planner_current(states[-1][:2], t + T)).ravel()
+    np.testing.assert_allclose(np.r_[states[-1][:2], ground],
+                               [sc.goal[0], finish_line(sc), 0.0, CROSSING_SPEED * sc.mission.speed_tol], atol=1e-6)
     dt = T / capture.nlp.N
     assert all(h == pytest.approx(dt) for _, h in controls)
     assert len(controls) * dt >= min(sc.hybrid.step, T) - 1e-9 and len(controls) <= capture.nlp.N
@@ -435,6 +437,7 @@ def test_the_default_grid_resolves_the_narrowest_water():
     assert grid_spacing(sc, default_bounds(sc)) == pytest.approx(6.0 / 8, rel=1e-3)
     assert grid_spacing(two_islands(6.0, cells_across=5), box) == pytest.approx(1.2, rel=1e-3)
     assert grid_spacing(two_islands(6.0, resolution=2.0), box) == 2.0  # the key wins
+    assert narrowest_water(two_islands(-10.0)) == pytest.approx(200.0 - 135.0)  # overlapping islands: no gap
     assert narrowest_water(boat(apf_ocp.Uniform(0.3, 0.1), (0.0, 0.0), (10.0, 10.0))) is None  # open water
 
 

@@ -32,9 +32,10 @@ class CodegenSettings:
     ``name`` prefixes every C symbol and file (a C identifier); ``solver`` is the
     RH and OCP NLP solver (fatrop, or sqpmethod with ``qpsol`` qrqp, daqp or
     osqp; None: the scenario's ``hybrid.solver`` / ``ocp.solver`` and ``hybrid.qpsol``,
-    fatrop where it says ipopt, see :func:`apf_ocp.codegen.scenario_solver`); ``cc`` and ``cflags`` the compiler and its flags (-O2 by default,
-    -O1 when the law's C passes ``large_file_bytes``: gcc takes 30 s at -O2 on
-    the 1.9 MB of the sailboat hybrid, 13 s at -O1).
+    fatrop where it says ipopt, see :func:`apf_ocp.codegen.scenario_solver`); ``cc`` and
+    ``cflags`` the compiler and its flags (-O2 by default, -O1 when the law's C passes
+    ``large_file_bytes``: gcc takes 30 s at -O2 on the 1.9 MB of the sailboat hybrid, 13 s
+    at -O1).
     """
     name: str = ""
     solver: str | None = None

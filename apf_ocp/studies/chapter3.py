@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..fitting import fit_pseudo_obstacles, with_obstacles
+from ..fitting import FTOL, WINDOW, XTOL, fit_pseudo_obstacles, with_obstacles
 from ..ocp import CHECK_SUBSTEPS, build_ocp, ocp_result, seed_build_s, solve_problem
 from ..timing import timed
 from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, sandbars, say, solve, thesis_scenario
@@ -182,8 +182,9 @@ FIT_RADIUS0 = 10.0
 def table_3_5(reference: OCPRun, log=None) -> dict:
     """Pseudo-obstacles fitted so the APF path matches ``reference``'s (the Table 3.1
     full-model OCP).  Returns the scenario, the reference Result, the APF without
-    obstacles, and per case {"fit": FitResult, "scenario": with the obstacles,
-    "result": its APF run}; plus the fit's mu, start radius and start x."""
+    obstacles, and per case {"fit": FitResult (start and end cost, iterations, the
+    stopping rule that fired), "scenario": with the obstacles, "result": its APF run};
+    plus the fit's mu, start radius and start x, and its stopping rule's constants."""
     sc, ocp = reference.scenario, reference.result
     apf0 = solve(sc, "apf")
     fits = {}
@@ -194,7 +195,7 @@ def table_3_5(reference: OCPRun, log=None) -> dict:
         fitted = with_obstacles(sc, fit.obstacles, mu=FIT_MU)
         fits[(n, free_y)] = {"fit": fit, "scenario": fitted, "result": solve(fitted, "apf")}
     return {"scenario": sc, "reference": ocp, "apf": apf0, "fits": fits, "mu": FIT_MU, "radius0": FIT_RADIUS0,
-            "x_init": 0.5 * (sc.start[0] + sc.goal[0])}
+            "x_init": 0.5 * (sc.start[0] + sc.goal[0]), "stopping": {"ftol": FTOL, "window": WINDOW, "xtol": XTOL}}
 
 
 # ------------------------------------------------------------------ Section 3.5

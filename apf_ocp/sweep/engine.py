@@ -122,10 +122,12 @@ def _workers_ignore_ctrl_c():
             signal.signal(signal.SIGINT, previous)
 
 
-def _close(client, cluster, cancel) -> None:
-    """Close the Dask client and cluster, with ``cancel`` (the futures of an
-    interrupted sweep) cancelled first; Ctrl-C again meanwhile, and Dask's own
-    complaints about the tasks it drops, are not heard."""
+def _close(client, cluster, cancel, local_pids) -> None:
+    """Close the Dask client and cluster.  Interrupted (``cancel``: the sweep's
+    futures), the local workers (``local_pids``) are killed first, as a worker busy in a
+    case would hold the cluster's close for seconds, and the futures cancelled (a
+    scheduler's workers finish the case in hand); Ctrl-C again meanwhile, and Dask's
+    complaints about the workers and tasks it loses, are not heard."""
     import logging
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is \
         threading.main_thread() else None
@@ -135,6 +137,11 @@ def _close(client, cluster, cancel) -> None:
         if cancel:
             for q in quiet:
                 q.setLevel(logging.CRITICAL)
+            for pid in local_pids:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
             client.cancel(list(cancel))
         if client is not None:
             client.close()
@@ -169,7 +176,7 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
     pending = sum(len(g) for g in groups.values())
     say(f"{study.name}: {len(cases)} cases, {len(cases) - pending} already in {out}, {pending} to run")
     summary = {"cases": len(cases), "skipped": len(cases) - pending, "ran": 0, "errors": 0, "executor": executor}
-    bar, client, cluster, futures = _Bar(pending, quiet), None, None, {}
+    bar, client, cluster, futures, pids = _Bar(pending, quiet), None, None, {}, {}
     tic = time.perf_counter()
     try:
         with Appender(out) as appender:
@@ -195,7 +202,8 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
                         client = distributed.Client(scheduler, timeout="20s")
                     except (OSError, TimeoutError, ValueError) as exc:
                         raise ScenarioError(f"cannot reach the scheduler: {exc}", "--scheduler", "apf-ocp") from None
-                summary["workers"] = len(client.run(_warm))
+                pids = client.run(_warm)  # {worker address: its process id}
+                summary["workers"] = len(pids)
                 say(f"{summary['workers']} Dask worker(s) at {client.scheduler.address}")
                 tic = time.perf_counter()
                 futures = {client.submit(run_group, study.scenario_path, groups[g], study.time_limit_s, keep_results,
@@ -216,7 +224,8 @@ def run_sweep(study, out, executor="local", scheduler=None, workers=None, retry_
         summary["interrupted"] = True
     finally:
         bar.close()
-        _close(client, cluster, futures if summary.get("interrupted") else None)
+        _close(client, cluster, futures if summary.get("interrupted") else None,
+               list(pids.values()) if cluster is not None else [])
     summary["wall_s"] = time.perf_counter() - tic
     summary["throughput"] = summary["ran"] / summary["wall_s"] if summary["ran"] and summary["wall_s"] > 0 else 0.0
     final = read_records(out)
