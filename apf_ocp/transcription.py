@@ -6,13 +6,11 @@ it; IPOPT's sparse factorisation likes it).  With a fixed horizon T is a constan
 not a variable: the T_k rows would be linearly dependent (sqpmethod's QP then
 fails with "Search direction becomes too small").  Decision variables are ordered
 stage-wise, [z_0, u_0, z_1, u_1, ..., z_N] with z_k = x_k (fixed T) or [x_k; T_k],
-and so are the constraints.  The NLP is built once; the start, the goal (or any
-other parameters) and the initial guess are inputs of every solve, so repeated
-solves pay no build cost.
+and so are the constraints.  The NLP is built once; the parameters and the guess
+are inputs of every solve, so repeated solves pay no build cost.
 
-Stage API (as acados's per-stage get/set): ``x_slice(k)``, ``u_slice(k)``,
-``control_bounds(k)`` / ``set_control_bounds(k, lo, hi)``, and ``shift`` of the
-primal and both duals by whole intervals for a receding-horizon warm start.
+Stage API (as acados's per-stage get/set): ``x_slice(k)``, ``u_slice(k)``, ``control_bounds(k)`` /
+``set_control_bounds(k, lo, hi)``, ``shift`` of the primal and both duals for a warm start.
 """
 from __future__ import annotations
 
@@ -80,8 +78,7 @@ class MultipleShooting:
     (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
     ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
     indices in ``free_terminal``, of ``terminal_map(x_N, t_N)`` when given (a ground velocity);
-    ``terminal_path(x_N, p)`` adds inequalities g <= 0 on the last state.  Parameters p = [x_start, x_goal, extra..., t0]
-    (t0 [s] the absolute time of the first node; 0 unless the fields change in time).
+    ``terminal_path(x_N, p)`` adds g <= 0.  p = [x_start, x_goal, extra..., t0], t0 [s] the first node's time.
     """
 
     def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
