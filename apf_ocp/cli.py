@@ -205,19 +205,24 @@ def cmd_codegen(args) -> int:
     return EXIT_OK
 
 
-def interrupted() -> int:
-    """Ctrl-C: say so; exit 130."""
+def interrupted(ending: bool = False) -> int:
+    """Ctrl-C: say so; exit 130.  ``ending`` (the process ends with the command) or
+    under an NLP build still running in a thread (``errors.interruptible``), the
+    process ends here, at once (``os._exit``): called where the KeyboardInterrupt is
+    caught, before its traceback frees the frames, this skips the teardown of a large
+    NLP's CasADi graphs (a second or more at 1000 nodes), and the interpreter's own
+    exit, which would abort under the thread."""
     print("interrupted", file=sys.stderr, flush=True)
+    if ending or still_building():
+        sys.stdout.flush()
+        os._exit(EXIT_INTERRUPTED)
     return EXIT_INTERRUPTED
 
 
 def main(argv=None) -> int:
     """The command line; ``argv`` None: the process's own arguments, and the process ends
-    with it.  Interrupted, such a process ends at once (``os._exit``), once its files are
-    closed: the interpreter's teardown of a large NLP's CasADi graphs takes a second or
-    more, and would abort under an NLP build still running in a thread
-    (``errors.interruptible``)."""
-    code = run(argv)
+    with it (interrupted, at once: :func:`interrupted`)."""
+    code = run(argv, ending=argv is None)
     if code == EXIT_INTERRUPTED and (argv is None or still_building()):
         sys.stdout.flush()
         sys.stderr.flush()
@@ -234,8 +239,8 @@ def _unraisable(hook):
     return quiet
 
 
-def run(argv=None) -> int:
-    """The command named in ``argv``; its exit code.  While it runs, Ctrl-C raises
+def run(argv=None, ending: bool = False) -> int:
+    """The command named in ``argv``; its exit code (``ending``: see :func:`interrupted`).  While it runs, Ctrl-C raises
     KeyboardInterrupt, and again each second until the command has stopped: a press that
     a C++ call or a ``__del__`` swallowed is not lost."""
     hook, sys.unraisablehook = sys.unraisablehook, _unraisable(sys.unraisablehook)
@@ -247,16 +252,16 @@ def run(argv=None) -> int:
         code = commands[args.command](args)
         stop.restore()
         return interrupted() if stop.pressed and code != EXIT_INTERRUPTED else code
-    except SystemExit as stop:  # --help, --version
-        return stop.code if isinstance(stop.code, int) else EXIT_OK
+    except SystemExit as done:  # --help, --version
+        return done.code if isinstance(done.code, int) else EXIT_OK
     except ScenarioError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        return interrupted()
+        return interrupted(ending)
     except Exception as exc:  # a failure inside a solver or a bug: say so, briefly
         if caused_by_interrupt(exc):  # Ctrl-C inside a CasADi call can surface as a SystemError
-            return interrupted()
+            return interrupted(ending)
         if os.environ.get("APF_OCP_DEBUG"):
             raise
         print(f"failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "

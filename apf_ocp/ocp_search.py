@@ -3,6 +3,7 @@ order, and which optimum is kept (:func:`solve_problem`)."""
 from __future__ import annotations
 
 from .initial_guess import apf_guess, detour_guesses, guesses, interpolate_solution, time_to_go_guess
+from .time_to_go import cached_time_to_go
 from .ocp_problem import REFINE, OCPProblem, coarse_problem, relaxed_problem
 
 
@@ -58,8 +59,8 @@ ISLAND_AGREE = 1e-4
 
 def _island_search(problem: OCPProblem, p, how: str):
     """(best, all Solutions) of the default search with islands on the way: a seed for each
-    way round them (:func:`~apf_ocp.initial_guess.detour_guesses`), the APF rollout and the
-    straight line are solved on the coarse grid ("line") or over the convexified control
+    way round them (:func:`~apf_ocp.initial_guess.detour_guesses`), the APF rollout, the
+    straight line and, when its field is already computed, the time-to-go path are solved on the coarse grid ("line") or over the convexified control
     set ("relaxed"); their optima, best first, are refined on the full grid (mapped back to
     the vehicle's controls for "relaxed") until two refined optima agree to ISLAND_AGREE,
     or ISLAND_REFINE are refined.  The best refined optimum is kept."""
@@ -67,6 +68,9 @@ def _island_search(problem: OCPProblem, p, how: str):
     seeds_of = relaxed_problem(problem) if how == "relaxed" else coarse_problem(problem)
     prefix = "relaxed: " if how == "relaxed" else f"coarse N={seeds_of.nodes}: "
     seeds = detour_guesses(seeds_of) + [("APF rollout", apf_guess(seeds_of))] + guesses(seeds_of, 1)
+    if cached_time_to_go(sc, knowledge_scale=problem.settings.knowledge_scale, compute=False) is not None:
+        w0, label = time_to_go_guess(seeds_of)  # a field already in memory or on disk costs nothing
+        seeds.append((label, w0))
     sols = _solve_guesses(seeds_of, p, seeds, prefix)
     ranked = sorted((s for s in sols if s.success), key=lambda s: s.t_f) or sorted(sols, key=lambda s: s.max_violation)
     refined = []

@@ -282,17 +282,21 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
-                      knowledge_scale: float = 1.0, speed: float | None = None, disk: bool = True) -> TimeToGo:
+                      knowledge_scale: float = 1.0, speed: float | None = None, disk: bool = True,
+                      compute: bool = True) -> TimeToGo | None:
     """:func:`time_to_go`, computed once per scenario object, resolution, bounds, knowledge and
     speed; and with ``disk``, kept in ``cache_root()/time_to_go`` under a sha256 of the resolved
     scenario, those arguments, the package version and the package's code, so another
-    run (a sweep's worker, the next CLI call) loads it instead of solving again."""
+    run (a sweep's worker, the next CLI call) loads it instead of solving again.  With
+    ``compute = False``, None unless the field is already in memory or on disk."""
     cache = scenario.__dict__.setdefault("_time_to_go", {})
     key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale),
            None if speed is None else float(speed))
     if key not in cache:
         path = _disk_path(scenario, key) if disk else None
         field_ = _load(path, scenario, key) if path else None
+        if field_ is None and not compute:
+            return None
         if field_ is None:
             field_ = time_to_go(scenario, resolution, bounds, knowledge_scale=knowledge_scale, speed=speed)
             if path:

@@ -339,8 +339,9 @@ def test_an_infeasible_ocp_summary_says_so_before_any_metric(motor):
     s = r.summary()
     assert s.startswith(f"ocp on {motor.name}: {r.status}: {r.message}")
     miss = r.extra["open_loop_check"]["position_error"]
-    assert miss > 1.0 and f"ends {miss:.3f} m from the goal" in s
-    assert "position error = 0.000 m" not in s
+    # the trajectory is the plan's controls played on the true plant: its metrics are the miss
+    assert miss > 1.0 and r.position_error == pytest.approx(miss, rel=1e-6)
+    assert f"position error = {miss:.3f} m" in s
 
 
 def test_a_summary_leads_with_the_status_and_the_message(motor):

@@ -174,7 +174,6 @@ def test_an_nlp_solve_that_casadi_stopped_for_ctrl_c_raises_out_of_the_multi_sta
 # ---------------------------------------------------------------- reproduce
 
 
-@pytest.mark.slow
 def test_reproduce_stops_and_writes_no_report(tmp_path):
     out = tmp_path / "out"
     cmd = Command(["reproduce", "--quick", "--out", out], tmp_path)
