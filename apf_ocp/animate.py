@@ -11,6 +11,7 @@ import numpy as np
 from .errors import ScenarioError
 from .model import compile_model
 from .plot_world import STYLES, clipped_note, draw_flow, draw_world, fit_axes, flow_speed_max, legend_below
+from .results import atomic_file
 
 ANIMATION_SUFFIXES = (".gif", ".mp4")
 #: frames of an animation at most (a time-varying current is redrawn every frame)
@@ -97,8 +98,9 @@ def animate(scenario, results, path, labels=None, fps=10, max_frames=MAX_FRAMES,
 
     anim = animation.FuncAnimation(fig, frame, frames=frames, blit=steady)  # blit: the background drawn once
     writer = animation.PillowWriter(fps=fps) if suffix == ".gif" else animation.FFMpegWriter(fps=fps)
-    tmp = f"{os.fspath(path)}.part{suffix}"
-    anim.save(tmp, writer=writer, dpi=80)
-    os.replace(tmp, path)
-    plt.close(fig)
+    try:
+        with atomic_file(path) as tmp:  # never half a file, on Ctrl-C or an error
+            anim.save(tmp, writer=writer, dpi=80)
+    finally:
+        plt.close(fig)
     return {"path": os.fspath(path), "frames": frames, "fps": fps}

@@ -100,6 +100,8 @@ def apf_guess(problem) -> np.ndarray:
     nodes, controls held, clipped into the bounds."""
     law = APFGuidance(problem.model)
     roll = simulate(problem.planner, law)
+    if roll.ended == "interrupted":  # Ctrl-C: no guess, no result
+        raise KeyboardInterrupt
     N = problem.nodes
     T = float(roll.t[-1])
     tn = np.linspace(0.0, T, N + 1)

@@ -66,6 +66,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     knows = settings.knowledge_scale if sc.planner_current is None else -1.0  # a forecast is not the truth
     plan_is_model = knows == 1.0 and settings.discretization == "rk4"
     roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
+    if roll.ended == "interrupted":  # Ctrl-C: no guess, no result
+        raise KeyboardInterrupt
     arrived = check["position_error"] <= mission.goal_tol and not arrives_too_fast(sc, check["ground_speed_error"])
     status, message, prefix = None, "", ""
     if not best.success:

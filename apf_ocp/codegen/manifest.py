@@ -19,6 +19,7 @@ import casadi as ca
 from ..fingerprint import plain, tree
 from ..gridded import grid_fields
 from ..model import compile_model
+from ..results import write_text_atomic
 from ..version import __version__
 
 TEMPLATES = Path(__file__).with_name("templates")
@@ -73,9 +74,7 @@ class Manifest:
 
     def write(self) -> None:
         text = json.dumps(self.to_dict(), indent=2, default=plain)
-        tmp = self.out_dir / (MANIFEST + ".tmp")
-        tmp.write_text(text + "\n")
-        tmp.replace(self.out_dir / MANIFEST)
+        write_text_atomic(self.out_dir / MANIFEST, text + "\n")
 
     @classmethod
     def read(cls, out_dir) -> "Manifest | None":

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..results import write_text_atomic
 from ..version import __version__
 from .build import library_flag
 from .exports import Export, renamed
@@ -127,6 +128,6 @@ def write(export: Export, name: str, out_dir: Path, meta: dict, casadi_dir: str)
              f"{name}.c": fill("runtime.c", values), f"{name}_cg.h": fill("cg.h", values),
              "main.c": fill("main.c", values), **build_files(name, export.libraries, casadi_dir)}
     for file, text in texts.items():
-        (out_dir / file).write_text(text)
+        write_text_atomic(out_dir / file, text)
     files = [f"{name}_law.c", f"{name}_law.h", f"{name}_plant.c", f"{name}_plant.h", *texts]
     return {f: (out_dir / f).stat().st_size for f in files}, signatures
