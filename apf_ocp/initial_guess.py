@@ -159,9 +159,7 @@ def path_guess(problem, path, T: float) -> np.ndarray:
     states[:, 0], states[:, 1] = np.interp(along, arc, path[:, 0]), np.interp(along, arc, path[:, 1])
     T = min(T, problem.settings.t_f_max)
     if not rest_to_rest:
-        current = np.asarray(problem.planner.planner_current(states[:-1, :2].T, 0.0)).T
-        water = np.diff(states[:, :2], axis=0) / (T / N) - current
-        return problem.nlp.pack(states, np.arctan2(water[:, 1], water[:, 0])[:, None], T)
+        return problem.nlp.pack(states, steady_pace_controls(problem, states, T), T)
     tangent = np.gradient(states[:, :2], axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-300
     ground = tangent * (6.0 * s * (1.0 - s) / T * arc[-1])[:, None]
@@ -243,10 +241,21 @@ def time_to_go_guess(problem) -> tuple[np.ndarray, str]:
     if sc.vehicle.has_velocity_state:
         T = time_guess(problem)
         return path_guess(problem, path, T), label + f", in {T:.3g} s"
-    T = float(t[-1])
-    tn = np.linspace(0.0, T, N + 1)
+    T = min(float(t[-1]), problem.settings.t_f_max)
+    tn = np.linspace(0.0, float(t[-1]), N + 1)
     states = np.column_stack([np.interp(tn, t, path[:, 0]), np.interp(tn, t, path[:, 1])])
-    current = np.asarray(problem.planner.planner_current(states[:-1].T, 0.0)).T
-    water = np.diff(states, axis=0) / (T / N) - current
-    controls = np.arctan2(water[:, 1], water[:, 0])[:, None]
-    return problem.nlp.pack(states, controls, min(T, problem.settings.t_f_max)), label
+    return problem.nlp.pack(states, steady_pace_controls(problem, states, float(t[-1])), T), label
+
+
+def steady_pace_controls(problem, states, T: float) -> np.ndarray:
+    """The controls of a vehicle without a velocity state that moves between the rows of
+    ``states`` (N + 1 positions [m]) in equal intervals of T / N [s]: the heading of its
+    velocity through the water (ground velocity less the planner's current), or, over a
+    relaxed control set, that velocity itself, clipped into the box."""
+    N = problem.nodes
+    current = np.asarray(problem.planner.planner_current(np.asarray(states)[:-1, :2].T, 0.0)).T
+    water = np.diff(np.asarray(states)[:, :2], axis=0) / (T / N) - current
+    if problem.relaxation is not None:
+        lbu, ubu = problem.nlp.control_bounds(0)
+        return np.clip(water, lbu[:2], ubu[:2])
+    return np.arctan2(water[:, 1], water[:, 0])[:, None]

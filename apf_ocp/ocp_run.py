@@ -61,14 +61,16 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
              "position_error": float(np.linalg.norm(miss)),
              "ground_speed_error": float(np.linalg.norm(ground - np.asarray(mission.goal_velocity))),
              "integrator": f"RK4, {CHECK_SUBSTEPS} substeps per interval, true current"}
-    if sc.vehicle.has_velocity_state:
-        check["velocity_error"] = float(np.linalg.norm(truth[-1][2:4] - goal[2:4]))
     knows = settings.knowledge_scale if sc.planner_current is None else -1.0  # a forecast is not the truth
     plan_is_model = knows == 1.0 and settings.discretization == "rk4"
     roll = simulate(model, OpenLoop(best.controls, best.t_f / N, PROPAGATE_SPLIT), t_max=best.t_f)
     if roll.ended == "interrupted":  # Ctrl-C: no guess, no result
         raise KeyboardInterrupt
-    arrived = check["position_error"] <= mission.goal_tol and not arrives_too_fast(sc, check["ground_speed_error"])
+    # arrived: at the plan's end (t_f) on the plant, or where the plant's replay ended it (the
+    # finish line, the goal): either is an arrival by the one rule, and when neither is, the
+    # re-simulated run reports not_converged with its reasons
+    arrived = (check["position_error"] <= mission.goal_tol and not arrives_too_fast(sc, check["ground_speed_error"])
+               or _arrived(sc, model, roll, settings.free_final_x))
     status, message, prefix = None, "", ""
     if not best.success:
         status = "infeasible" if "nfeasible" in best.return_status else "not_converged"
@@ -102,10 +104,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
             status, message = None, f"the plan, re-simulated on the true plant: {roll.detail}"
             if roll.ended == "collision" and problem.nodes < 4 * len(sc.islands) + 30:
                 message += " (more intervals, ocp.nodes, let the plan follow the shore)"
-        elif not arrived:  # not_converged, its reasons from the re-simulated run
+        else:  # the re-simulated run is the trajectory, and judged as a closed loop's is
             prefix = "the plan, re-simulated on the true plant, does not arrive"
-        else:
-            status, message = "converged", f"solver: {best.return_status}"
     extra = {"open_loop_check": check,
              "plan": {"t_f": best.t_f, "x": best.states[:, 0].tolist(), "y": best.states[:, 1].tolist()},
              "resimulated": {"x": truth[:, 0].tolist(), "y": truth[:, 1].tolist(),  # the plan on the plant,
@@ -122,10 +122,26 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
                        message=message)
     if prefix and res.status == "not_converged":
         res.message = f"{prefix}: {res.message}"
+    elif prefix:
+        res.message = f"solver: {best.return_status}"
     res.compute.steps = len(sols)
     res.compute.per_step_median_s = float(np.median([s.solve_s for s in sols]))
     res.compute.per_step_max_s = float(np.max([s.solve_s for s in sols]))
     return res
+
+
+def _arrived(sc, model, roll, free_final_x: bool) -> bool:
+    """The one arrival rule on the re-simulated run's end (its last state, where the plant
+    ended it: the plan's t_f, the finish line or the goal): within goal_tol of the goal
+    (with ``ocp.free_final_x``, in y only) and not too fast over the ground."""
+    end, mission = roll.states[-1], sc.mission
+    miss = end[:2] - np.asarray(sc.goal, float)
+    if free_final_x:
+        miss = miss[1:]
+    u = roll.controls[-1] if len(roll.controls) else np.zeros(model.nu)
+    ground = np.asarray(model.ground_velocity(end, u, roll.t[-1])).ravel()
+    return (float(np.linalg.norm(miss)) <= mission.goal_tol
+            and not arrives_too_fast(sc, float(np.linalg.norm(ground - np.asarray(mission.goal_velocity)))))
 
 
 class OpenLoop(Law):

@@ -62,12 +62,14 @@ def _island_search(problem: OCPProblem, p, how: str):
     way round them (:func:`~apf_ocp.initial_guess.detour_guesses`), the APF rollout, the
     straight line and, when its field is already computed, the time-to-go path are solved on the coarse grid ("line") or over the convexified control
     set ("relaxed"); their optima, best first, are refined on the full grid (mapped back to
-    the vehicle's controls for "relaxed") until two refined optima agree to ISLAND_AGREE,
-    or ISLAND_REFINE are refined.  The best refined optimum is kept."""
+    the vehicle's controls for "relaxed") until the best refined optimum is found twice (to
+    ISLAND_AGREE), or ISLAND_REFINE are refined.  The best refined optimum is kept."""
     sc = problem.scenario
     seeds_of = relaxed_problem(problem) if how == "relaxed" else coarse_problem(problem)
     prefix = "relaxed: " if how == "relaxed" else f"coarse N={seeds_of.nodes}: "
-    seeds = detour_guesses(seeds_of) + [("APF rollout", apf_guess(seeds_of))] + guesses(seeds_of, 1)
+    seeds = detour_guesses(seeds_of) + guesses(seeds_of, 1)
+    if sc.vehicle.has_velocity_state:  # the APF law steers a velocity
+        seeds.append(("APF rollout", apf_guess(seeds_of)))
     if cached_time_to_go(sc, knowledge_scale=problem.settings.knowledge_scale, compute=False) is not None:
         w0, label = time_to_go_guess(seeds_of)  # a field already in memory or on disk costs nothing
         seeds.append((label, w0))
@@ -84,11 +86,9 @@ def _island_search(problem: OCPProblem, p, how: str):
         sol.extra["guess"] = f"refined from {s.extra['guess']} (t_f {s.t_f:.4f})"
         sol.extra["w0"] = w0  # the seed on the full grid (the generated C OCP starts from it)
         refined.append(sol)
-        ok = [r for r in refined if r.success]
-        if len(ok) >= 2 and any(abs(r.t_f - q.t_f) <= ISLAND_AGREE * q.t_f for r in ok for q in ok if r is not q):
-            best = min(ok, key=lambda r: r.t_f)
-            if all(best.t_f <= r.t_f for r in ok):
-                break
+        ok = [r.t_f for r in refined if r.success]
+        if len(ok) >= 2 and sum(abs(t - min(ok)) <= ISLAND_AGREE * min(ok) for t in ok) >= 2:
+            break  # the best refined optimum, found twice
     return _best(refined), sols + refined
 
 

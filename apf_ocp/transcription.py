@@ -36,9 +36,9 @@ SOLVER_DEFAULTS = {
                   "error_on_fail": False},
 }
 
-#: IPOPT options of the seeded instance: the start is an optimum of a nearby problem (the relaxed
-#: one), without multipliers; a small barrier and bound push keep it (Table 3.1: 7 iterations, not 16)
-IPOPT_SEEDED = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: IPOPT options of the seeded instance: the start is an optimum of a nearby problem (the relaxed one), no
+#: multipliers; a small monotone barrier keeps it (Table 3.1: 5 iterations; the adaptive one can wander off)
+IPOPT_SEEDED = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6, "mu_strategy": "monotone"}
 
 #: IPOPT options of the warm-start instance: start at the given point and multipliers
 IPOPT_WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,

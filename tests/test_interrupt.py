@@ -3,8 +3,10 @@ SIGINTed mid-work, exits 130 with "interrupted" on stderr and no traceback, leav
 temporary or half-written file, and keeps what finished marked: an interrupted run is
 never a result.  Each test waits for a sign that the work is under way (a progress
 line on stderr, a file) rather than a fixed long sleep.  The time from the signal to the
-exit is measured and printed (``pytest -s``); the shared test machine is too noisy for a
-timed assertion, so only a hang is an error (``HANG_S``)."""
+exit is measured and printed (``pytest -s``).  The target is 2 s (measured: 0.01-1.2 s, see
+the issue's note); the shared test machine is too noisy to assert that, so the test asserts
+``STOP_S`` = 5 x the target: a command that runs on after Ctrl-C (as ``reproduce`` did, for
+minutes) fails, and a noisy machine does not."""
 from __future__ import annotations
 
 import json
@@ -25,6 +27,7 @@ SAILBOAT = ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml"
 #: a closed loop that runs far longer than any test: 250,000 steps at most
 LONG_RUN = ["--set", "stream.u_max=0", "--set", "mission.t_max=2500", "--set", "apf.dt=0.01"]
 HANG_S = 60.0  # after SIGINT: longer than this is a hang, not a slow exit
+STOP_S = 10.0  # after SIGINT: a command stops within this, or it ran on
 TEMPORARY = re.compile(r"(^\.tmp-|\.part|\.tmp$)")
 
 
@@ -72,6 +75,7 @@ class Command:
         elapsed = time.monotonic() - tic
         self._reader.join(5)
         print(f"\n  SIGINT to exit: {elapsed:.2f} s", file=sys.stderr)
+        assert elapsed <= STOP_S, f"{elapsed:.1f} s from SIGINT to the exit"
         return elapsed
 
     def check_interrupted(self):

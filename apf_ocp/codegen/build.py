@@ -80,9 +80,14 @@ def build(manifest, cc: str | None = None, cflags=None):
             log = jobs[-1][1].communicate()[0]
             if jobs[-1][1].returncode != 0:
                 raise RuntimeError(f"linking failed: {' '.join(cmd)}\n{log[-4000:]}")
-    finally:  # Ctrl-C or a failure: no compiler (cc1, as, ld) runs on
-        for _, job in jobs:
-            _stop(job)
+    finally:  # Ctrl-C or a failure: no compiler (cc1, as, ld) runs on, and a second Ctrl-C
+        previous = _ignore_sigint()  # (the CLI repeats one) cannot cut this clean-up short
+        try:
+            for _, job in jobs:
+                _stop(job)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
     manifest.build = {"key": key, "cc": cc, "cflags": list(cflags), "binary": str(binary), "library": str(library),
                       "compile_s": compile_s, "total_s": time.perf_counter() - tic,
                       "binary_bytes": binary.stat().st_size}
@@ -98,6 +103,14 @@ def _start(cmd, cwd, jobs: list, label: str) -> None:
     with CtrlC():
         jobs.append((label, subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                              text=True, start_new_session=True)))
+
+
+def _ignore_sigint():
+    """Ignore SIGINT (main thread only); returns the previous handler, or None."""
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _stop(job: subprocess.Popen, grace_s: float = 0.5) -> None:

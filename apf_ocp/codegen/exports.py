@@ -194,8 +194,8 @@ def default_guess(problem) -> tuple[str, np.ndarray]:
     default solve), else the default straight-line guess.  With islands on the way, the
     seed of the optimum that Python's default search keeps (so C reaches the same one)."""
     if problem.scenario.islands and detour_guesses(problem):
-        best, _ = solve_problem(problem)
-        if "w0" in best.extra:
+        best, _ = solve_problem(build_ocp(problem.scenario))  # Python's own search (IPOPT), as `solve` runs it
+        if "w0" in best.extra:  # the same stage-wise layout of w as the export's NLP
             return f"{best.extra['guess']}, the optimum of the default search (t_f {best.t_f:.4f})", best.extra["w0"]
     if strategy(problem) == "relaxed":
         w0, best, _ = relaxed_seed(problem, problem.settings.starts)
