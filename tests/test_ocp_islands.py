@@ -269,3 +269,27 @@ def test_the_cli_refuses_a_start_within_the_margin_with_exit_2(tmp_path):
     assert "Traceback" not in proc.stderr
     assert "mission.start" in proc.stderr and "mission.island_margin" in proc.stderr
     assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("path, overrides", [
+    (ROOT / "problems" / "examples" / "eddy_heading_boat.toml", {"islands": [{"center": [15.0, 50.0], "radius": 5.0}]}),
+    (ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml",
+     {"vehicle": {"type": "sailboat_kinematic"}, "islands": [{"center": [100.0, 100.0], "radius": 10.0}]}),
+])
+def test_vehicles_without_a_velocity_state_plan_round_islands(path, overrides):
+    """The island search on the relaxed problem of a 2-state vehicle: its detour seeds carry
+    relaxed controls (a velocity through the water), there is no APF seed, and the default
+    is no worse than the best of the search's own refined optima, clear of the island."""
+    sc = apf_ocp.load_scenario(path, overrides)
+    problem = build_ocp(sc)
+    relaxed = __import__("apf_ocp.ocp_problem", fromlist=["relaxed_problem"]).relaxed_problem(problem)
+    for _, w0 in detour_guesses(relaxed):
+        u = relaxed.nlp.unpack(w0)[1]
+        assert u.shape[1] == relaxed.nlp.nu and not np.allclose(u[:, 0], u[:, 1])
+    r = apf_ocp.solve(sc, "ocp")
+    assert r.status == "converged", r.message
+    assert not any("APF" in s["guess"] for s in r.extra["starts"])
+    refined = [s["t_f"] for s in r.extra["starts"] if s["guess"].startswith("refined") and s["success"]]
+    assert refined and r.t_f <= min(refined) + 1e-9
+    path_xy = np.column_stack([r.trajectory["x"], r.trajectory["y"]])
+    assert np.min(sc.islands[0].clearance(path_xy)) > 0.0
