@@ -65,7 +65,8 @@ def animate(scenario, results, path, labels=None, fps=10, max_frames=MAX_FRAMES,
         if isinstance(plan, dict) and "x" in plan:  # the OCP: its plan, beside the re-simulated run
             ax.plot(plan["x"], plan["y"], ":", color=color, lw=1.2, zorder=4, label=f"{label}: plan")
             resim = r.extra.get("resimulated")
-            if isinstance(resim, dict) and not np.allclose(resim.get("x", []), plan["x"]):
+            rx = resim.get("x", []) if isinstance(resim, dict) else []
+            if len(rx) and (len(rx) != len(plan["x"]) or not np.allclose(rx, plan["x"])):
                 ax.plot(resim["x"], resim["y"], "-.", color=color, lw=1.0, zorder=4,
                         label=f"{label}: plan re-simulated on the plant")
         wakes.append(ax.plot([], [], "-", color=color, lw=1.6, zorder=5,

@@ -127,7 +127,8 @@ def draw_flow(ax, scenario, xlim, ylim, t=0.0, n=48, colorbar=True, vmax=None):
     ok = np.isfinite(U) & np.isfinite(V)
     ax.streamplot(xs, ys, np.where(ok, U, 0.0), np.where(ok, V, 0.0), color="0.35", linewidth=0.6, density=0.9,
                   arrowsize=0.9, zorder=1)
-    return [a for a in list(ax.collections) + list(ax.patches) if a not in before] + [mesh]
+    drawn = [a for a in list(ax.collections) + list(ax.patches) if a not in before] + [mesh]
+    return list(dict.fromkeys(drawn))  # once each: the contour set is among the collections too
 
 
 def draw_features(ax, scenario, xlim, ylim):

@@ -91,6 +91,20 @@ def test_time_histories_have_the_controls_and_the_thrust_against_its_limit():
     assert limit == 1.0 and v.max() <= 1.0 + 1e-6 and len(t) == len(v)
 
 
+def test_an_animation_of_a_current_that_changes_in_time_redraws_its_flow_each_frame(tmp_path):
+    """The tidal strait's current is an expression of t: every frame replaces the flow's
+    artists (the contour set once, though it is also among the axes' collections), the GIF
+    has its frames and no temporary file is left."""
+    from PIL import Image
+    from apf_ocp.animate import animate
+    sc = apf_ocp.load_scenario(EXAMPLES / "tidal_strait.toml", ["ocp.nodes=10"])
+    out = animate(sc, [apf_ocp.solve(sc, "ocp")], tmp_path / "strait.gif", max_frames=4)
+    assert out["frames"] == 4
+    with Image.open(tmp_path / "strait.gif") as im:
+        assert im.n_frames == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["strait.gif"]
+
+
 def test_an_animation_has_its_frames_and_the_hybrid_records_its_plans(tmp_path):
     from PIL import Image
     from apf_ocp.animate import animate
