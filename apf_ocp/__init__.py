@@ -1,22 +1,33 @@
 """apf-ocp: guidance and optimal control of vehicles in external flow fields.
 
 Dynamics and potentials are written once as CasADi expressions
-(:mod:`apf_ocp.fields`, :mod:`apf_ocp.vehicles`, :mod:`apf_ocp.potentials`),
-compiled once per scenario (:func:`compile_model`) and shared by every method.
+(:mod:`apf_ocp.world.fields`, :mod:`apf_ocp.world.vehicles`, :mod:`apf_ocp.world.potentials`),
+compiled once per scenario (:func:`compile_model`) and shared by every method.  The
+subpackages and their layer order are in docs/architecture.md.
 """
+import sys as _sys
+
 from .api import METHODS, solve
 from .errors import ScenarioError
-from .islands import Island
-from .fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, SumField, Uniform,
-                     UserField, Wind)
-from .model import Model, compile_model
-from .results import Compute, Result
-from .scenario import Scenario
-from .scenario_file import load_scenario, scenario_from_dict
-from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
-from .gridded import GridField, read_grid
-from .time_to_go import TimeToGo, time_to_go  # the function: apf_ocp.time_to_go(scenario)
-from . import vehicles, potentials, fields, plots
+from .world.islands import Island
+from .world.fields import (ExpressionField, LinearShear, ParabolicStream, Sandbar, SumField, Uniform,
+                           UserField, Wind)
+from .model.model import Model, compile_model
+from .sim.results import Compute, Result
+from .scenario.scenario import Scenario
+from .scenario.scenario_file import load_scenario, scenario_from_dict
+from .scenario.settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
+from .world.gridded import GridField, read_grid
+from .time_to_go.field import TimeToGo, time_to_go  # the function: apf_ocp.time_to_go(scenario)
+from .world import vehicles, potentials, fields
+from .figures import plots
+
+# The modules users imported before the subpackages (apf_ocp.vehicles, apf_ocp.potentials,
+# apf_ocp.fields, apf_ocp.plots) stay importable under their old names:
+# ``from apf_ocp.vehicles import Motorboat`` still works (docs/changelog.md).
+for _module in (vehicles, potentials, fields, plots):
+    _sys.modules.setdefault(f"{__name__}.{_module.__name__.rsplit('.', 1)[1]}", _module)
+del _module
 
 from .version import __version__  # noqa: E402
 __all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "Island", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "TimeToGoSettings", "load_scenario",

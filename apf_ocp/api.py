@@ -16,10 +16,10 @@ from .guidance.apf import run_apf
 from .guidance.continuous import run_continuous
 from .guidance.hybrid import run_hybrid
 from .ocp import run_ocp
-from .results import Result
-from .scenario import Scenario
-from .scenario_file import load_scenario
-from .settings import toml_keys
+from .sim.results import Result
+from .scenario.scenario import Scenario
+from .scenario.scenario_file import load_scenario
+from .scenario.settings import toml_keys
 
 
 #: method name -> callable(scenario, **options) -> Result

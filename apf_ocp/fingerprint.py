@@ -40,6 +40,18 @@ def tree(obj):
 
 
 
+def source_digest() -> str:
+    """sha256 of the package's own source (every ``.py`` under ``apf_ocp/``, in path order): what a
+    result cached on disk (a C export, a time-to-go field) is keyed on besides its inputs, so any
+    change to the code that computed it computes it again."""
+    return hashlib.sha256(b"".join(p.read_bytes() for p in source_files())).hexdigest()
+
+
+def source_files() -> list[Path]:
+    """Every ``.py`` file of the package, subpackages included, in path order."""
+    return sorted(Path(__file__).resolve().parent.rglob("*.py"))
+
+
 def digest(payload) -> str:
     """sha256 of ``payload`` as canonical JSON (sorted keys; non-JSON values by :func:`plain`)."""
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=plain).encode()).hexdigest()

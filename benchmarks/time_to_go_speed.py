@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import apf_ocp
-from apf_ocp.time_to_go import time_to_go
-from apf_ocp.vehicles import HeadingBoat
+from apf_ocp.time_to_go.field import time_to_go
+from apf_ocp.world.vehicles import HeadingBoat
 
 ROOT = Path(__file__).resolve().parents[1]
 SAILBOAT = ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml"

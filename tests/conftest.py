@@ -122,7 +122,7 @@ def _river_checked(metrics):
     return checked
 
 
-import apf_ocp.simulate as _simulate  # noqa: E402
+import apf_ocp.sim.simulate as _simulate  # noqa: E402
 
 if not hasattr(_simulate.metrics, "wrapped"):
     _simulate.metrics = _river_checked(_simulate.metrics)

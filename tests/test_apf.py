@@ -11,7 +11,7 @@ from hypothesis import example, given, settings, strategies as st
 
 import apf_ocp
 from apf_ocp.guidance.apf import APFGuidance, SailInversion
-from apf_ocp.vehicles import HeadingBoat
+from apf_ocp.world.vehicles import HeadingBoat
 
 from conftest import MOTORBOAT_TOML, NO_SHRINK, SAILBOAT_TOML, integrate_tight, model_controls
 

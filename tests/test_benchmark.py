@@ -9,10 +9,11 @@ import json
 import math
 from pathlib import Path
 
+import casadi
 import pytest
 
 import apf_ocp
-from apf_ocp import cli
+from apf_ocp.cli import commands as cli
 from apf_ocp.benchmark import load_spec, plan, run_spec
 from apf_ocp.benchmark import measure as M  # the module (the runner imports its function as measure_record)
 from apf_ocp.benchmark.baseline import compare
@@ -72,7 +73,7 @@ def test_records_hold_the_documented_fields_and_real_figures(tiny_run):
     env = data["environment"]
     for key in ("cpu", "cores", "python", "casadi", "ipopt", "fatrop", "git_commit"):
         assert env[key] not in (None, ""), key
-    assert env["ipopt"][0].isdigit() and env["casadi"] == apf_ocp.model.ca.__version__
+    assert env["ipopt"][0].isdigit() and env["casadi"] == casadi.__version__
     for r in data["records"]:
         for key in ("case", "method", "variant", "t_f", "status", "build_s", "cold_median_s", "warm_median_s",
                     "fresh_total_median_s", "per_step_median_s", "iterations"):

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from apf_ocp.cli import main
+from apf_ocp.cli.commands import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SAIL = os.path.join(ROOT, "problems", "thesis", "sailboat_table_3_1.toml")

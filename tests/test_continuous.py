@@ -16,7 +16,7 @@ import pytest
 
 import apf_ocp
 from apf_ocp.guidance.continuous import continuous_control_function, control_model
-from apf_ocp.potentials import InverseDistanceRepulsive
+from apf_ocp.world.potentials import InverseDistanceRepulsive
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML, parabolic_np
 

@@ -1,4 +1,4 @@
-"""The sample flow datasets (apf_ocp.datasets): what the files hold is what the formulas
+"""The sample flow datasets (apf_ocp.world.datasets): what the files hold is what the formulas
 give, the double gyre conserves mass, the tide reverses with the M2 period."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_ocp import datasets as D
+from apf_ocp.world import datasets as D
 
 xr = pytest.importorskip("xarray")  # the [data] extra; [test] includes it
 

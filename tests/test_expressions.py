@@ -8,7 +8,7 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from apf_ocp import ScenarioError
-from apf_ocp.expressions import parse_expression
+from apf_ocp.world.expressions import parse_expression
 
 X, Y = ca.SX.sym("x"), ca.SX.sym("y")
 VARS = {"x": X, "y": Y}

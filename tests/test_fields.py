@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import apf_ocp
-from apf_ocp import fields as F
-from apf_ocp.vehicles import Motorboat
+from apf_ocp.world import fields as F
+from apf_ocp.world.vehicles import Motorboat
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML, load_toml, parabolic_np, sandbar_np, thesis_current_np
 

@@ -16,9 +16,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import apf_ocp  # noqa: E402
-from apf_ocp.cli import main  # noqa: E402
-from apf_ocp.plot_world import draw_world, fit_axes  # noqa: E402
-from apf_ocp.plots import history_rows, plot_trajectories  # noqa: E402
+from apf_ocp.cli.commands import main  # noqa: E402
+from apf_ocp.figures.world import draw_world, fit_axes  # noqa: E402
+from apf_ocp.figures.plots import history_rows, plot_trajectories  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAILBOAT = ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml"
@@ -96,7 +96,7 @@ def test_an_animation_of_a_current_that_changes_in_time_redraws_its_flow_each_fr
     artists (the contour set once, though it is also among the axes' collections), the GIF
     has its frames and no temporary file is left."""
     from PIL import Image
-    from apf_ocp.animate import animate
+    from apf_ocp.figures.animate import animate
     sc = apf_ocp.load_scenario(EXAMPLES / "tidal_strait.toml", ["ocp.nodes=10"])
     out = animate(sc, [apf_ocp.solve(sc, "ocp")], tmp_path / "strait.gif", max_frames=4)
     assert out["frames"] == 4
@@ -107,7 +107,7 @@ def test_an_animation_of_a_current_that_changes_in_time_redraws_its_flow_each_fr
 
 def test_an_animation_has_its_frames_and_the_hybrid_records_its_plans(tmp_path):
     from PIL import Image
-    from apf_ocp.animate import animate
+    from apf_ocp.figures.animate import animate
     sc = apf_ocp.load_scenario(MOTORBOAT)
     hybrid = apf_ocp.solve(sc, "hybrid")
     plans = hybrid.extra["plans"]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import apf_ocp
-from apf_ocp import fitting
-from apf_ocp.simulate import initial_state
+from apf_ocp.ocp import fitting
+from apf_ocp.sim.simulate import initial_state
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML
 

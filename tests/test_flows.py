@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 import apf_ocp
-from apf_ocp import datasets
-from apf_ocp import fields as F
-from apf_ocp.cli import main
+from apf_ocp.world import datasets
+from apf_ocp.world import fields as F
+from apf_ocp.cli.commands import main
 from apf_ocp.errors import ScenarioError
 from apf_ocp.guidance.continuous import continuous_control_function, control_model
-from apf_ocp.gridded import GridField, read_grid
-from apf_ocp.settings import Mission, OCPSettings
-from apf_ocp.vehicles import HeadingBoat, Motorboat, Sailboat
+from apf_ocp.world.gridded import GridField, read_grid
+from apf_ocp.scenario.settings import Mission, OCPSettings
+from apf_ocp.world.vehicles import HeadingBoat, Motorboat, Sailboat
 
 xr = pytest.importorskip("xarray")  # the [data] extra; [test] includes it, so CI runs all of this
 
@@ -224,7 +224,7 @@ def test_wind_from_data_defaults_its_reference_to_the_start(tmp_path):
     u, v = np.full((5, 5), -3.0), np.full((5, 5), 4.0)  # 5 m/s towards 126.87 deg
     xr.Dataset({"u": (("y", "x"), u), "v": (("y", "x"), v)}, coords={"y": ys, "x": xs}).to_netcdf(
         tmp_path / "wind.nc", engine="scipy")
-    data = apf_ocp.scenario_file.read_toml(SAILBOAT)
+    data = apf_ocp.scenario.scenario_file.read_toml(SAILBOAT)
     data["wind"] = {"data": str(tmp_path / "wind.nc")}
     sc = apf_ocp.scenario_from_dict(data, str(tmp_path / "s.toml"))
     assert sc.wind.speed == pytest.approx(5.0) and sc.wind.direction_deg == pytest.approx(126.8698976, rel=1e-9)
@@ -240,7 +240,7 @@ def test_wind_from_data_defaults_its_reference_to_the_start(tmp_path):
     (lambda d: d["mission"].update(start=[-10.0, 250.0]), "mission.start", "outside gridded data"),
 ], ids=["file", "variable", "interpolation", "profile", "time-offset", "planner", "start"])
 def test_bad_gridded_input_names_the_key(edit, key, words):
-    data = apf_ocp.scenario_file.read_toml(EXAMPLES / "double_gyre.toml")
+    data = apf_ocp.scenario.scenario_file.read_toml(EXAMPLES / "double_gyre.toml")
     edit(data)
     with pytest.raises(ScenarioError) as err:
         apf_ocp.scenario_from_dict(data, str(EXAMPLES / "double_gyre.toml"))
@@ -340,7 +340,7 @@ def test_review_findings_on_callables_coordinates_hashes_and_divergence(tmp_path
     non-monotonic coordinate is rejected; a linear field on a stretched axis is reproduced;
     two forecasts that differ hash differently; a NaN state is not 'off the grid'."""
     from apf_ocp.codegen.manifest import export_hash, CodegenSettings
-    from apf_ocp.domain import left_grids
+    from apf_ocp.world.domain import left_grids
     r = ca.SX.sym("r", 2)
     for current in (lambda x, y, k=2.0: (k * 0.1 + 0.0 * x, 0.0 * y),
                     ca.Function("c", [r[0], r[1]], [0.2 + 0.0 * r[0], 0.0 * r[1]])):

@@ -1,7 +1,7 @@
 """Fuzzing the scenario-file grammar end to end, through the CLI.
 
 Hypothesis writes scenario TOML files over the whole grammar of docs/scenarios.md
-(every table and key of apf_ocp/scenario_file.py and apf_ocp/settings.py), about
+(every table and key of apf_ocp/scenario/scenario_file.py and apf_ocp/scenario/settings.py), about
 half of them valid and the rest with one to three defects: wrong types, negative,
 zero, huge, infinite and NaN numbers, unknown and misspelled keys, missing
 required keys, keys of another profile / vehicle / obstacle type, bad expression
@@ -14,7 +14,7 @@ is solved in-process with ``apf_ocp.cli.main(["solve", FILE, "--method", M,
   line (an unexpected exception) on stderr;
 * exit 2 is one line ``error: FILE...`` naming the file, and writes no JSON;
 * exit 0 or 1 writes a result JSON that parses (strict JSON: no NaN) with a status
-  from ``apf_ocp.results.STATUSES``.
+  from ``apf_ocp.sim.results.STATUSES``.
 
 The files keep runs short (mission.t_max 1.5-4 s, ocp.nodes 6-10, ocp.starts = 1,
 ocp.max_iter <= 50, hybrid.max_iter <= 15, small time budgets), so 500 files take
@@ -34,9 +34,9 @@ from collections import Counter
 
 from hypothesis import HealthCheck, given, settings, strategies as st, Phase
 
-from apf_ocp import cli
-from apf_ocp import scenario_file as SF
-from apf_ocp.results import STATUSES
+from apf_ocp.cli import commands as cli
+from apf_ocp.scenario import scenario_file as SF
+from apf_ocp.sim.results import STATUSES
 
 INF, NAN = math.inf, math.nan
 METHODS = ("apf", "ocp", "continuous", "hybrid")

@@ -30,7 +30,7 @@ import pytest
 import apf_ocp
 from apf_ocp import ScenarioError
 from apf_ocp.guidance.hybrid import SoundRH
-from apf_ocp.simulate import initial_state
+from apf_ocp.sim.simulate import initial_state
 from apf_ocp.studies import sailboat_overrides
 
 from conftest import MOTORBOAT_TOML, ROOT, SAILBOAT_TOML, integrate_tight, model_controls

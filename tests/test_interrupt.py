@@ -147,9 +147,9 @@ def test_an_nlp_solve_that_casadi_stopped_for_ctrl_c_raises_out_of_the_multi_sta
     """CasADi's IPOPT reads Ctrl-C as a request to stop and swallows the
     KeyboardInterrupt (``NonIpopt_Exception_Thrown``): the solve must raise it, so the
     multi-start stops instead of going on to a ``converged`` exit 0."""
-    from apf_ocp import transcription
+    from apf_ocp.model import transcription
     from apf_ocp.ocp import build_ocp, solve_problem
-    from apf_ocp.scenario_file import load_scenario
+    from apf_ocp.scenario.scenario_file import load_scenario
 
     problem = build_ocp(load_scenario(SAILBOAT))
     solve_problem(problem)  # every solver built: only the solves below
@@ -391,7 +391,7 @@ def test_plot_stops_and_leaves_no_half_a_figure(tmp_path):
     n = 400_000
     t = [i * 0.01 for i in range(n)]
     from apf_ocp import solve
-    from apf_ocp.scenario_file import load_scenario
+    from apf_ocp.scenario.scenario_file import load_scenario
     r = solve(load_scenario(MOTORBOAT), "apf")
     d = r.to_dict()
     d["trajectory"] = {**{k: [v * 1.0 for v in t] for k in ("t", "x", "y", "vx", "vy")}}

@@ -12,8 +12,8 @@ import pytest
 from scipy.optimize import brentq
 
 import apf_ocp
-from apf_ocp.potentials import InverseDistanceRepulsive
-from apf_ocp.vehicles import Motorboat
+from apf_ocp.world.potentials import InverseDistanceRepulsive
+from apf_ocp.world.vehicles import Motorboat
 
 from conftest import MOTORBOAT_TOML
 

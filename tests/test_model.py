@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import apf_ocp
-from apf_ocp.vehicles import HeadingBoat, KinematicSailboat, Motorboat
+from apf_ocp.world.vehicles import HeadingBoat, KinematicSailboat, Motorboat
 
 from conftest import (MOTORBOAT_TOML, NO_SHRINK, SAILBOAT_TOML, integrate_tight, load_toml, parabolic_np,
                       thesis_current_np)
@@ -122,7 +122,7 @@ def test_reference_integrators_agree():
     np.testing.assert_allclose(integrate_tight(m, x0, u, 0.5), ref, rtol=0, atol=1e-10)
 
 
-#: the plant's stated accuracy (apf_ocp/model.py, RK4_SUBSTEPS): a step's error in m,
+#: the plant's stated accuracy (apf_ocp/model/model.py, RK4_SUBSTEPS): a step's error in m,
 #: far below the reported digits; RK4's error grows as dt^5 per step
 PLANT_TOL = {0.1: 1e-8, 0.5: 1e-6}
 

@@ -27,11 +27,11 @@ import pytest
 from hypothesis import given, strategies as st
 
 import apf_ocp
-from apf_ocp.cli import main
-from apf_ocp.fields import Wind
-from apf_ocp.model import compile_model
+from apf_ocp.cli.commands import main
+from apf_ocp.world.fields import Wind
+from apf_ocp.model.model import compile_model
 from apf_ocp.ocp import PROPAGATE_SPLIT, build_ocp, guesses, relaxed_problem, solve_problem
-from apf_ocp.vehicles import HeadingBoat, Sailboat
+from apf_ocp.world.vehicles import HeadingBoat, Sailboat
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML, integrate_tight
 

@@ -17,8 +17,9 @@ from scipy.integrate import solve_ivp
 
 import apf_ocp
 from apf_ocp import Island, ScenarioError
-from apf_ocp.initial_guess import apf_guess, detour_guesses, guesses
-from apf_ocp.islands import blocked
+from apf_ocp.guidance.apf_rollout import apf_guess
+from apf_ocp.ocp.initial_guess import detour_guesses, guesses
+from apf_ocp.world.islands import blocked
 from apf_ocp.ocp import build_ocp, solve_problem
 
 from conftest import ROOT
@@ -235,7 +236,7 @@ def test_contact_is_judged_on_the_resimulated_path_not_on_chords_between_nodes()
     """A converged plan judged again with a small island added where it bulges: on the chord
     between two nodes, off the curved path (the chord test would call it a collision), it is
     no contact; on the path itself, it is a collision named on the re-simulated run."""
-    from apf_ocp.ocp_run import ocp_result
+    from apf_ocp.ocp.run import ocp_result
     sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", {"stream.u_max": 2.0, "ocp.nodes": 8})
     problem = build_ocp(sc)
     best, sols = solve_problem(problem)
@@ -282,7 +283,7 @@ def test_vehicles_without_a_velocity_state_plan_round_islands(path, overrides):
     is no worse than the best of the search's own refined optima, clear of the island."""
     sc = apf_ocp.load_scenario(path, overrides)
     problem = build_ocp(sc)
-    relaxed = __import__("apf_ocp.ocp_problem", fromlist=["relaxed_problem"]).relaxed_problem(problem)
+    relaxed = __import__("apf_ocp.ocp.problem", fromlist=["relaxed_problem"]).relaxed_problem(problem)
     for _, w0 in detour_guesses(relaxed):
         u = relaxed.nlp.unpack(w0)[1]
         assert u.shape[1] == relaxed.nlp.nu and not np.allclose(u[:, 0], u[:, 1])

@@ -13,10 +13,10 @@ import pytest
 
 import apf_ocp
 from apf_ocp import Island, ScenarioError
-from apf_ocp.model import compile_model
-from apf_ocp.results import STATUSES
-from apf_ocp.simulate import Law, run_law
-from apf_ocp.vehicles import Motorboat
+from apf_ocp.model.model import compile_model
+from apf_ocp.sim.results import STATUSES
+from apf_ocp.sim.simulate import Law, run_law
+from apf_ocp.world.vehicles import Motorboat
 
 from conftest import MOTORBOAT_TOML, ROOT, integrate_tight, model_controls
 
@@ -288,7 +288,7 @@ def test_ctrl_c_from_outside_saves_the_partial_run_and_exits_130(tmp_path):
 
 @pytest.mark.parametrize("u, method, where", [("log(x-1000)", "apf", "(70, 0)"), ("1/(x-80)", "ocp", "(80, 25)")])
 def test_a_current_that_is_not_finite_where_the_run_goes_is_bad_input(tmp_path, u, method, where):
-    from apf_ocp.cli import main
+    from apf_ocp.cli.commands import main
     path = tmp_path / "nonfinite.toml"
     path.write_text(f'''name = "nonfinite"
 [stream]
@@ -327,7 +327,7 @@ def test_fuzzed_crashes_are_bad_input(overrides, key, method):
     """Minimised cases the fuzzed files found: each crashed with an exception; now exit 2."""
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if "vehicle.type" in overrides:
-        from apf_ocp.scenario_file import apply_overrides, read_toml, scenario_from_dict
+        from apf_ocp.scenario.scenario_file import apply_overrides, read_toml, scenario_from_dict
         data = read_toml(MOTORBOAT_TOML)
         data["vehicle"] = {"type": "heading_boat", "speed": 5.0}
         data.pop("continuous", None)
@@ -341,7 +341,7 @@ def test_fuzzed_crashes_are_bad_input(overrides, key, method):
 
 
 def test_a_vanishing_wind_gives_a_finite_time_guess():
-    from apf_ocp.fields import Wind
-    from apf_ocp.vehicles import KinematicSailboat
+    from apf_ocp.world.fields import Wind
+    from apf_ocp.world.vehicles import KinematicSailboat
     t = KinematicSailboat().time_guess(100.0, Wind(5e-324, 60.0))
     assert math.isfinite(t) and t > 0

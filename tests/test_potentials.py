@@ -10,8 +10,8 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 import apf_ocp
-from apf_ocp import potentials as P
-from apf_ocp.vehicles import Motorboat
+from apf_ocp.world import potentials as P
+from apf_ocp.world.vehicles import Motorboat
 
 from conftest import MOTORBOAT_TOML
 

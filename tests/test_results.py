@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import apf_ocp
-from apf_ocp.results import STATUSES, Compute, Result
+from apf_ocp.sim.results import STATUSES, Compute, Result
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML
 

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import apf_ocp
-from apf_ocp.discretization import step_function
+from apf_ocp.model.discretization import step_function
 from apf_ocp.guidance.hybrid import HybridGuidance, SoundRH, ThesisRH
-from apf_ocp.simulate import initial_state
-from apf_ocp.transcription import MultipleShooting
+from apf_ocp.sim.simulate import initial_state
+from apf_ocp.model.transcription import MultipleShooting
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML
 
@@ -251,8 +251,8 @@ def test_a_users_own_law_runs_through_the_one_loop():
     """A plain Law subclass: thrust (0, 0.5) - 0.5 v, held 0.2 s, no current.  Re-simulated
     here exactly (constant thrust over each hold: v' = a, y' = v), with the finish-line
     crossing solved from the last interval's quadratic."""
-    from apf_ocp.model import compile_model
-    from apf_ocp.simulate import Law, run_law
+    from apf_ocp.model.model import compile_model
+    from apf_ocp.sim.simulate import Law, run_law
 
     class Damped(Law):
         hold = 0.2

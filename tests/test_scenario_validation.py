@@ -10,9 +10,9 @@ from hypothesis import given, note, settings, strategies as st
 
 import apf_ocp
 from apf_ocp import ScenarioError
-from apf_ocp.scenario_file import (APF_KEYS, MISSION_KEYS, OBSTACLE_KEYS, SANDBAR_KEYS, STREAM_KEYS, TOP_KEYS,
-                                   VEHICLE_KEYS, WIND_KEYS)
-from apf_ocp.vehicles import Motorboat, Sailboat
+from apf_ocp.scenario.scenario_file import (APF_KEYS, MISSION_KEYS, OBSTACLE_KEYS, SANDBAR_KEYS, STREAM_KEYS, TOP_KEYS,
+                                            VEHICLE_KEYS, WIND_KEYS)
+from apf_ocp.world.vehicles import Motorboat, Sailboat
 
 from conftest import MOTORBOAT_TOML, NO_SHRINK, SAILBOAT_TOML, THESIS_FILES, load_toml
 

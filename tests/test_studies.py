@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import apf_ocp
-from apf_ocp import fields as F
+from apf_ocp.world import fields as F
 from apf_ocp import studies
 
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML, load_toml
@@ -53,7 +53,7 @@ def test_parametric_overrides_build_the_right_scenario(u_max, attractive, satura
     # the unsaturated phase is the thesis's idealized boat: no thrust limit in the plant either
     assert sc.vehicle.accel_max == (data["vehicle"]["accel_max"] if saturate else math.inf)
     assert sc.start == tuple(data["mission"]["start"]) and sc.goal == tuple(data["mission"]["goal"])
-    cls = {"gaussian": apf_ocp.potentials.GaussianAttractive, "quadratic": apf_ocp.potentials.QuadraticAttractive}
+    cls = {"gaussian": apf_ocp.world.potentials.GaussianAttractive, "quadratic": apf_ocp.world.potentials.QuadraticAttractive}
     assert isinstance(sc.potential().terms[0], cls[attractive])
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from apf_ocp.cli import main
+from apf_ocp.cli.commands import main
 from apf_ocp.errors import ScenarioError
 from apf_ocp.sweep import clopper_pearson, load_study, read_records, run_sweep, sweep_report
 
@@ -248,7 +248,7 @@ def test_a_variants_index_override_does_not_leak_into_other_cases(tmp_path):
 
 
 def test_overrides_apply_in_order_and_duplicate_cases_are_bad_input(tmp_path):
-    from apf_ocp.scenario_file import apply_overrides
+    from apf_ocp.scenario.scenario_file import apply_overrides
     data = apply_overrides({"mission": {"start": [1.0, 0.0]}},
                            [("mission.start", [80.0, 0.0]), ("mission.start[0]", 90.0), ("mission.start", [70.0, 0.0])])
     assert data["mission"]["start"] == [70.0, 0.0]

@@ -60,7 +60,7 @@ from scipy.optimize import brentq
 
 import apf_ocp
 from apf_ocp.ocp import build_ocp, solve_problem
-from apf_ocp.vehicles import HeadingBoat
+from apf_ocp.world.vehicles import HeadingBoat
 
 from conftest import integrate_tight
 

@@ -6,13 +6,15 @@ record (:mod:`~apf_ocp.benchmark.measure`), written to ``DIR/results.json`` and
 ``results.csv`` as soon as it is measured, so Ctrl-C keeps them; at the end come
 ``report.md`` and the figures, and ``--baseline`` marks regressions (exit 3).
 See docs/benchmarks.md.
+
+Layer 11: imports ``api``, ``codegen``, ``ocp`` and the layers below.
 """
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from ..results import write_text_atomic
+from ..sim.results import write_text_atomic
 from .baseline import compare, load_baseline
 from .measure import measure as measure_record, primary_time, record_mode
 from .output import SCHEMA_VERSION, environment, report, write_results

@@ -19,17 +19,17 @@ CHILD = ("import time; t = time.perf_counter(); import apf_ocp.benchmark.fresh a
 def main(argv=None, import_s: float = 0.0) -> int:
     """``import_s``: how long the caller took to import the package (timed apart)."""
     payload = json.loads((argv or sys.argv[1:])[0])
-    from apf_ocp.scenario_file import load_scenario
+    from ..scenario.scenario_file import load_scenario
     tic = time.perf_counter()
     scenario = load_scenario(payload["scenario"], payload.get("set", []))
     out = {"import_s": import_s}
     if payload.get("peer"):
-        from apf_ocp.benchmark.peers import PEERS
+        from .peers import PEERS
         r = PEERS[payload["peer"]][0](scenario)
         out.update(build_s=r["build_s"], solve_s=r["solve_s"], t_f=r["t_f"], iterations=r["iterations"],
                    status="converged" if r["success"] else "not_converged", note=r.get("note", ""))
     elif payload["method"] == "ocp":
-        from apf_ocp.ocp import build_ocp, solve_problem
+        from ..ocp import build_ocp, solve_problem
         tic = time.perf_counter()  # the build, as a closed loop's compute.build_s: the file's reading apart
         problem = build_ocp(scenario)
         out["build_s"] = time.perf_counter() - tic
@@ -38,8 +38,8 @@ def main(argv=None, import_s: float = 0.0) -> int:
         out.update(solve_s=time.perf_counter() - tic2, t_f=sol.t_f, iterations=sum(s.iterations for s in sols),
                    status="converged" if sol.success else "not_converged")
     else:
-        from apf_ocp.api import solve
-        from apf_ocp.results import finished
+        from ..api import solve
+        from ..sim.results import finished
         r = finished(solve(scenario, payload["method"]))  # Ctrl-C: no figures
         out.update(build_s=r.compute.build_s, solve_s=r.compute.solve_s, t_f=r.t_f, iterations=r.compute.iterations,
                    status=r.status)

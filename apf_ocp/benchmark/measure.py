@@ -28,7 +28,7 @@ import sys
 import time
 
 from ..errors import caused_by_interrupt
-from ..scenario_file import load_scenario
+from ..scenario.scenario_file import load_scenario
 
 #: the fields of every record, in the order of results.csv
 FIELDS = ("case", "method", "variant", "nodes", "horizon", "mode", "status", "t_f", "iterations",
@@ -157,7 +157,7 @@ def _ocp(path, sets, repeats, warmups) -> dict:
 
 def _closed_loop(path, sets, method, repeats, warmups) -> dict:
     from ..api import solve
-    from ..results import finished
+    from ..sim.results import finished
 
     for _ in range(warmups):
         finished(solve(load_scenario(path, sets), method))

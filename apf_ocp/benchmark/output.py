@@ -25,7 +25,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..results import write_text_atomic
+from ..sim.results import write_text_atomic
 from ..version import __version__
 from .measure import FIELDS, primary_time
 

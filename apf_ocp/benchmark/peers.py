@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from ..fields import ParabolicStream, Sandbar, SumField
-from ..vehicles import Sailboat
+from ..world.fields import ParabolicStream, Sandbar, SumField
+from ..world.vehicles import Sailboat
 
 
 def _sailboat_on_a_stream(scenario):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import atomic_file
+from ..sim.results import atomic_file
 from .measure import primary_time
 
 

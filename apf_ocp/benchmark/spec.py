@@ -35,7 +35,7 @@ from pathlib import Path
 from ..checks import boolean, choice, integer, number
 from ..errors import ScenarioError
 from ..resources import problem_path
-from ..scenario_file import load_scenario, read_toml
+from ..scenario.scenario_file import load_scenario, read_toml
 
 MODES = ("in_process", "fresh")
 METHODS = ("ocp", "apf", "continuous", "hybrid")

@@ -7,6 +7,8 @@ Path`` compiles it into ``out_dir/bin/closed_loop`` (the harness) and
 ``out_dir/lib/lib<name>.so`` (the law's Functions, which ``load`` hands back to
 Python through ``casadi.external``).  Generate and build are separate steps, as
 in acados.  See docs/codegen.md.
+
+Layer 9: imports ``ocp``, ``guidance`` and everything below them; ``api`` imports its C backend.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ import casadi as ca
 
 from ..version import __version__
 from ..errors import ScenarioError
-from ..settings import QPSOLS
+from ..scenario.settings import QPSOLS
 from .build import build, casadi_dir, linked_libraries
 from .exports import METHODS, SOLVERS, export
 from .manifest import CodegenSettings, Manifest, export_hash
@@ -78,7 +80,7 @@ def generate(scenario, method: str, out_dir, settings: CodegenSettings | None = 
     """Write the C export of ``method`` ("apf", "continuous", "hybrid", "ocp") on
     ``scenario`` into ``out_dir``; an export already there with the same hash is
     reused (``manifest.reused``), anything else in its files is replaced."""
-    from ..scenario import Scenario
+    from ..scenario.scenario import Scenario
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}", "scenario", "<python>")
     if method not in METHODS:

@@ -25,11 +25,11 @@ from ..guidance.apf import FLAGS, MEMORY, APFGuidance, initial_memory
 from ..guidance.continuous import ContinuousGuidance
 from ..guidance.hybrid import HybridGuidance
 from ..guidance.rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
-from ..model import RK4_SUBSTEPS, compile_model
+from ..model.model import RK4_SUBSTEPS, compile_model
 from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, solve_problem, strategy
-from ..initial_guess import detour_guesses, guesses
-from ..simulate import LIMIT_TOL, MAX_STEPS, initial_state
-from ..contact import BANK_TOL
+from ..ocp.initial_guess import detour_guesses, guesses
+from ..sim.simulate import LIMIT_TOL, MAX_STEPS, initial_state
+from ..sim.contact import BANK_TOL
 
 METHODS = ("apf", "continuous", "hybrid", "ocp")
 METHOD_IDS = {name: i for i, name in enumerate(METHODS)}
@@ -70,7 +70,7 @@ def plant_functions(model) -> dict:
 
 
 def mission_constants(scenario) -> tuple[dict, dict]:
-    """The end rules of :func:`apf_ocp.simulate.simulate`, as C constants."""
+    """The end rules of :func:`apf_ocp.sim.simulate.simulate`, as C constants."""
     m = scenario.mission
     islands = scenario.islands
     consts = {"T_MAX": m.t_max, "FINISH_LINE": int(m.finish == "line"), "FINISH_TOL": m.finish_tol,

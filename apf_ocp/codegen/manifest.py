@@ -16,10 +16,10 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..fingerprint import plain, tree
-from ..gridded import grid_fields
-from ..model import compile_model
-from ..results import write_text_atomic
+from ..fingerprint import plain, source_digest, tree
+from ..world.gridded import grid_fields
+from ..model.model import compile_model
+from ..sim.results import write_text_atomic
 from ..version import __version__
 
 TEMPLATES = Path(__file__).with_name("templates")
@@ -116,8 +116,7 @@ def export_hash(scenario, method: str, settings: CodegenSettings) -> str:
     """The hash an export is reused by (see the module docstring)."""
     templates = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(TEMPLATES.iterdir())
                  if p.is_file()}
-    package = Path(__file__).resolve().parents[1]  # any change to the code that builds the Functions
-    own = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(package.rglob("*.py")))).hexdigest()
+    own = source_digest()  # any change to the code that builds the Functions
     payload = {"scenario": scenario_fingerprint(scenario), "method": method,
                "settings": {k: v for k, v in dataclasses.asdict(settings).items() if k not in ("cc", "cflags")},
                "casadi": ca.__version__, "apf_ocp": __version__, "templates": templates, "code": own}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..results import write_text_atomic
+from ..sim.results import write_text_atomic
 from ..version import __version__
 from .build import library_flag
 from .exports import Export, renamed

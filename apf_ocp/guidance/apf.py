@@ -23,9 +23,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ScenarioError
-from ..model import Model, compile_model
-from ..simulate import Law, run_law
-from ..vehicles import Sailboat
+from ..model.model import Model, compile_model
+from ..sim.simulate import Law, run_law
+from ..world.vehicles import Sailboat
 
 
 def apf_delta_v(model: Model, x, grad, t=0.0):
@@ -324,7 +324,7 @@ class SailInversion:
 
 
 def run_apf(scenario, progress=None, functions=None, **options):
-    """``solve(scenario, "apf")``: the baseline APF in closed loop; a :class:`~apf_ocp.results.Result`.
+    """``solve(scenario, "apf")``: the baseline APF in closed loop; a :class:`~apf_ocp.sim.results.Result`.
     ``functions`` may hold the law's Function ``apf_law`` (e.g. generated C)."""
     if options:
         raise ScenarioError(f"unknown option(s) for method apf: {', '.join(sorted(options))}", source="<python>")

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from ..transcription import MultipleShooting
+from ..model.transcription import MultipleShooting
 from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 
 #: switch to the capture OCP when the plan's time left after its horizon is at most this many horizons

@@ -25,9 +25,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ScenarioError
-from ..model import Model, compile_model
-from ..simulate import Law, run_law
-from ..vehicles import Motorboat
+from ..model.model import Model, compile_model
+from ..sim.simulate import Law, run_law
+from ..world.vehicles import Motorboat
 
 
 def control_model(scenario) -> Model:

@@ -6,7 +6,7 @@ Every ``hybrid.step`` (delta) seconds the law replans:
 1. one call of the RH update, a single CasADi Function (:class:`RHUpdate`):
    from the measured state and time it forms the NLP's parameters, shifts the previous plan's primal
    values and both multipliers by delta (the first time, and after a failure, it starts from the APF's
-   rollout, formed inside too), solves the NLP (built once with :class:`~apf_ocp.transcription.MultipleShooting`),
+   rollout, formed inside too), solves the NLP (built once with :class:`~apf_ocp.model.transcription.MultipleShooting`),
    returns the first delta seconds of control and a success flag from its own KKT check;
 2. those controls are what the law returns while the plan lasts;
 3. if the update failed, a warm one is retried once from the APF's rollout
@@ -16,7 +16,7 @@ Every ``hybrid.step`` (delta) seconds the law replans:
 With ``hybrid.terminal = "time_to_go"`` the end game is a minimum-time capture OCP to the
 goal at rest (:mod:`apf_ocp.guidance.capture`, ``counters['capture_updates']``).
 
-:func:`~apf_ocp.simulate.simulate` steps the plant; the law never does.
+:func:`~apf_ocp.sim.simulate.simulate` steps the plant; the law never does.
 
 "sound" formulation (fixed horizon h, thrust bounded as acceleration):
 
@@ -46,15 +46,15 @@ from dataclasses import asdict
 import casadi as ca
 import numpy as np
 
-from ..discretization import step_function
-from ..domain import grid_bounds
+from ..model.discretization import step_function
+from ..world.domain import grid_bounds
 from ..errors import ScenarioError
-from ..initial_guess import apf_plan_guess
-from ..islands import path_constraints
-from ..model import compile_model, ground_frame
-from ..simulate import MAX_STEPS, Law, run_law
-from ..transcription import MultipleShooting
-from ..vehicles import Sailboat
+from .apf_rollout import apf_plan_guess
+from ..world.islands import path_constraints
+from ..model.model import compile_model, ground_frame
+from ..sim.simulate import MAX_STEPS, Law, run_law
+from ..model.transcription import MultipleShooting
+from ..world.vehicles import Sailboat
 from .apf import APFGuidance
 from .capture import CAPTURE_WITHIN, Capture
 from .rh_update import RHUpdate, solver_options

@@ -33,8 +33,8 @@ import math
 import casadi as ca
 
 from ..errors import ScenarioError
-from ..time_to_go import cached_time_to_go
-from ..vehicles import Motorboat, Sailboat
+from ..time_to_go.field import cached_time_to_go
+from ..world.vehicles import Motorboat, Sailboat
 
 #: the time-to-go terminal's braking, as a fraction of the vehicle's (measured on the Table 3.4
 #: motorboat: 0.85 arrives too fast at U_max = 10, 0.75 costs 1% of t_f)
@@ -156,7 +156,7 @@ def time_to_go_terms(scenario, planner, relaxation=None):
 
 
 def terminal_cost(scenario, planner, relaxation=None, terms=None):
-    """``cost(x_N, p)`` for :class:`~apf_ocp.transcription.MultipleShooting`, p = [x, goal,
+    """``cost(x_N, p)`` for :class:`~apf_ocp.model.transcription.MultipleShooting`, p = [x, goal,
     t0]: the cost-to-go at the horizon's end t0 + h (see the module docstring); ``terms``
     the shared :func:`time_to_go_terms`."""
     hyb, nx = scenario.hybrid, planner.nx

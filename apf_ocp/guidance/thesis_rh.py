@@ -7,11 +7,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..discretization import parabolic_part, parabolic_stream_step
+from ..model.discretization import parabolic_part, parabolic_stream_step
 from ..errors import ScenarioError
-from ..model import compile_model
-from ..transcription import MultipleShooting
-from ..vehicles import Motorboat
+from ..model.model import compile_model
+from ..model.transcription import MultipleShooting
+from ..world.vehicles import Motorboat
 from .rh_update import RHUpdate
 
 

@@ -4,6 +4,8 @@ One module per chapter: :mod:`.chapter3` (Tables 3.1-3.5, Sections 3.3 and 3.5)
 and :mod:`.chapter4` (Tables 4.1-4.3).  Each study runs the scenario files of
 ``problems/thesis`` with ``--set``-style overrides, so every number in the report
 can be re-run from the CLI with the same keys; :mod:`apf_ocp.report` renders them.
+
+Layer 11: imports ``api``, ``ocp``, ``scenario``, ``sim`` and the foundation.
 """
 from ..resources import thesis_file
 from . import chapter3, chapter4

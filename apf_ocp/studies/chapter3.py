@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..fitting import FTOL, WINDOW, XTOL, fit_pseudo_obstacles, with_obstacles
+from ..ocp.fitting import FTOL, WINDOW, XTOL, fit_pseudo_obstacles, with_obstacles
 from ..ocp import CHECK_SUBSTEPS, build_ocp, ocp_result, seed_build_s, solve_problem
-from ..timing import timed
+from .timing import timed
 from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, sandbars, say, solve, thesis_scenario
 
 # ------------------------------------------------------------------ Table 3.1

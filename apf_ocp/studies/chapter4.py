@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..resources import thesis_file, thesis_tables
-from ..scenario_file import read_toml
+from ..scenario.scenario_file import read_toml
 from .chapter3 import U_MAX_CASES
 from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, say, solve, thesis_scenario
 

@@ -5,8 +5,8 @@ import math
 
 from ..api import solve as solve_once
 from ..resources import thesis_file
-from ..results import finished
-from ..scenario_file import load_scenario
+from ..sim.results import finished
+from ..scenario.scenario_file import load_scenario
 
 #: the thesis's two scenario files (problems/thesis/)
 SAILBOAT = "sailboat_table_3_1.toml"

@@ -17,7 +17,7 @@ import time
 from collections import Counter, defaultdict
 
 from ..errors import ScenarioError
-from ..results import write_text_atomic
+from ..sim.results import write_text_atomic
 from .store import Appender, read_records
 from .worker import finite, blank_record, run_case, run_group
 

@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 
 from ..errors import ScenarioError
-from ..results import atomic_file, write_text_atomic
+from ..sim.results import atomic_file, write_text_atomic
 from .store import RESULTS, read_records
 
 CONFIDENCE = 0.95

@@ -37,8 +37,8 @@ import numpy as np
 from ..api import check_method
 from ..errors import ScenarioError
 from ..fingerprint import digest, tree
-from ..scenario_file import apply_overrides, parse_override, read_toml, scenario_from_dict
-from ..toml_table import Table
+from ..scenario.scenario_file import apply_overrides, parse_override, read_toml, scenario_from_dict
+from ..scenario.toml_table import Table
 from ..version import __version__
 
 STUDY_KEYS = ("name", "description", "scenario", "set", "methods", "repeats", "time_limit_s", "reference", "grid",
@@ -167,7 +167,7 @@ def resolved(scenario, oracle: bool):
 
 
 class _Typed:
-    """A study table: :class:`~apf_ocp.toml_table.Table` plus typed getters."""
+    """A study table: :class:`~apf_ocp.scenario.toml_table.Table` plus typed getters."""
 
     def __init__(self, data, prefix, source, allowed):
         try:

@@ -24,7 +24,7 @@ class CaseTimeLimit(Exception):
 
 
 def _scenario(path, pairs, oracle):
-    from ..scenario_file import apply_overrides, read_toml, scenario_from_dict
+    from ..scenario.scenario_file import apply_overrides, read_toml, scenario_from_dict
     from .study import resolved
     key = (path, repr(pairs), oracle)
     if key in _scenarios:
@@ -61,7 +61,7 @@ def run_case(path, case: dict, time_limit_s: float, keep_result: bool = False) -
     KeyboardInterrupt and records nothing, so a resume reruns the case)."""
     from ..api import solve
     from ..errors import caused_by_interrupt
-    from ..results import finished
+    from ..sim.results import finished
     record = blank_record(case)
     tic = time.perf_counter()
 

@@ -1,0 +1,10 @@
+"""The one compiled model and what turns it into numbers: :func:`compile_model` (a
+Scenario's CasADi Functions, true and planner), the discrete models (RK4, the thesis's
+closed-form step) and the multiple-shooting transcription that builds every NLP (the
+minimum-time OCP's and the receding-horizon one's).
+
+Layer 4: imports the foundation, ``world`` and ``scenario``.
+"""
+from .model import Model, compile_model, ground_frame
+
+__all__ = ["Model", "compile_model", "ground_frame"]

@@ -1,0 +1,400 @@
+"""Direct multiple shooting: the one place that turns a discrete model into an NLP.
+
+With a free final time T, T is carried as an extra state (T_{k+1} = T_k), so every
+stage has the same shape and the NLP keeps its stage structure (fatrop detects
+it; IPOPT's sparse factorisation likes it).  With a fixed horizon T is a constant,
+not a variable: the T_k rows would be linearly dependent (sqpmethod's QP then
+fails with "Search direction becomes too small").  Decision variables are ordered
+stage-wise, [z_0, u_0, z_1, u_1, ..., z_N] with z_k = x_k (fixed T) or [x_k; T_k],
+and so are the constraints.  The NLP is built once; the parameters and the guess
+are inputs of every solve, so repeated solves pay no build cost.
+
+Stage API (as acados's per-stage get/set): ``x_slice(k)``, ``u_slice(k)``, ``control_bounds(k)`` /
+``set_control_bounds(k, lo, hi)``, ``shift`` of the primal and both duals for a warm start.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..errors import CtrlC, interruptible
+
+SOLVER_DEFAULTS = {
+    # honor_original_bounds: IPOPT relaxes bounds by 1e-8 internally; return values inside them
+    "ipopt": {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
+                                             "honor_original_bounds": "yes"}},
+    "fatrop": {"print_time": False, "structure_detection": "auto", "fatrop": {"print_level": 0}},
+    "sqpmethod": {"print_time": False, "print_header": False, "print_iteration": False,
+                  "print_status": False, "qpsol": "qrqp",
+                  "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+                  "hessian_approximation": "exact", "convexify_strategy": "regularize",
+                  "error_on_fail": False},
+}
+
+#: IPOPT options of the seeded instance: the start is an optimum of a nearby problem (the relaxed one), no
+#: multipliers; a small monotone barrier keeps it (Table 3.1: 5 iterations; the adaptive one can wander off)
+IPOPT_SEEDED = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6, "mu_strategy": "monotone"}
+
+#: IPOPT options of the warm-start instance: start at the given point and multipliers
+IPOPT_WARM = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+              "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+              "warm_start_mult_bound_push": 1e-9, "mu_strategy": "monotone", "mu_init": 1e-6}
+
+
+@dataclass
+class Solution:
+    """One NLP solve: states (N+1, nx), controls (N, nu), final time, duals and stats."""
+    states: np.ndarray
+    controls: np.ndarray
+    t_f: float
+    w: np.ndarray
+    lam_w: np.ndarray
+    lam_g: np.ndarray
+    success: bool
+    return_status: str
+    iterations: int
+    solve_s: float
+    objective: float
+    max_violation: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+class MultipleShooting:
+    """A minimum-time (or time + terminal cost) OCP over ``nodes`` intervals.
+
+    ``step(x, u, dt, t) -> x_next`` is the discrete model (a CasADi Function) from
+    absolute time t [s]: node k is at t0 + k T/N, t0 the last parameter;
+    ``lbu``/``ubu`` box the controls, ``lbx``/``ubx`` the states (banks),
+    ``path(u)`` returns extra stage inequalities g(u) <= 0 (a thrust norm), and
+    ``state_path(x_k, u_k, dt, t_k)`` inequalities of a stage's state, control,
+    interval length and time (islands at the node and along the interval).
+    The final time is a variable in [t_min, t_max], or the constant
+    ``fixed_time`` [s].  The cost is T (free time only) + ``terminal_cost(x_N, p)``
+    (+ the sum of ``stage_cost(x_k, p) T/N`` over the nodes k = 1..N, when given).
+    ``terminal`` = "fixed" pins x_N to the goal parameter, except the state
+    indices in ``free_terminal``, of ``terminal_map(x_N, t_N)`` when given (a ground velocity);
+    ``terminal_path(x_N, p)`` adds g <= 0.  p = [x_start, x_goal, extra..., t0], t0 [s] the first node's time.
+    """
+
+    def __init__(self, step: ca.Function, nx: int, nu: int, nodes: int, *, lbu, ubu, lbx=None, ubx=None,
+                 path=None, t_min=1e-3, t_max=200.0, terminal="fixed", terminal_cost=None, n_extra_p=0,
+                 solver="ipopt", solver_options=None, max_iter=1000, tol=1e-8, fixed_time=None,
+                 free_terminal=(), stage_cost=None, state_path=None, symbolic="SX", terminal_path=None,
+                 terminal_map=None):
+        if terminal not in ("fixed", "free"):
+            raise ValueError(f"terminal must be 'fixed' or 'free', not {terminal!r}")
+        tic = time.perf_counter()
+        self.nx, self.nu, self.N = nx, nu, nodes
+        self.solver_name = solver
+        self.fixed_time = None if fixed_time is None else float(fixed_time)
+        self.nz = nx if self.fixed_time is not None else nx + 1
+        N = nodes
+        # SX inlines every stage (fastest in Python); MX calls one stage Function per
+        # interval, so generated C stays small (one copy of the dynamics)
+        sym = {"SX": ca.SX, "MX": ca.MX}[symbolic].sym
+        Z = [sym(f"z{k}", self.nz) for k in range(N + 1)]
+        U = [sym(f"u{k}", nu) for k in range(N)]
+        p = sym("p", 2 * nx + n_extra_p + 1)
+        x_start, x_goal, t0 = p[:nx], p[nx:2 * nx], p[-1]
+        self.np = p.numel()
+        lbx = [-math.inf] * nx if lbx is None else list(lbx)
+        ubx = [math.inf] * nx if ubx is None else list(ubx)
+        z_lo, z_hi = (lbx, ubx) if self.fixed_time is not None else (lbx + [t_min], ubx + [t_max])
+        path_fn = None
+        if path is not None:
+            u_sym = ca.SX.sym("u", nu)
+            gp = path(u_sym)
+            if gp:
+                path_fn = ca.Function("path", [u_sym], [ca.vertcat(*gp)])
+        z_sym, u_sym, t_sym = ca.SX.sym("z", self.nz), ca.SX.sym("u", nu), ca.SX.sym("t")
+        if self.fixed_time is None:
+            stage = ca.vertcat(step(z_sym[:nx], u_sym, z_sym[nx] / N, t_sym), z_sym[nx])
+        else:
+            stage = step(z_sym, u_sym, self.fixed_time / N, t_sym)
+        stage_fn = ca.Function("stage", [z_sym, u_sym, t_sym], [stage])
+        self.stage_fn = stage_fn
+        self.warm_ipopt = {}  # IPOPT options of the warm instance beyond IPOPT_WARM (set before its first use)
+        state_path_fn = None
+        if state_path is not None:
+            dt_sym = z_sym[nx] / N if self.fixed_time is None else self.fixed_time / N
+            gs = state_path(z_sym[:nx], u_sym, dt_sym, t_sym)
+            if gs:
+                state_path_fn = ca.Function("state_path", [z_sym, u_sym, t_sym], [ca.vertcat(*gs)])
+        # node k's absolute time t0 + k T/N (T from stage k's own copy, so each stage stays local)
+        times = [t0 + k * (Z[k][nx] if self.fixed_time is None else self.fixed_time) / N for k in range(N)]
+        w, lbw, ubw, g, lbg, ubg = [], [], [], [], [], []
+        self._z_index, self._u_index, self._g_stage = [], [], []
+
+        def add_g(expr, lo, hi):
+            g.append(expr)
+            lbg.extend(lo)
+            ubg.extend(hi)
+
+        mapped = None
+        if symbolic == "MX":  # all stages in one mapped call: its derivatives are loops in C, not N copies
+            mapped = ca.horzsplit(stage_fn.map(N)(ca.horzcat(*Z[:N]), ca.horzcat(*U), ca.horzcat(*times)))
+        for k in range(N + 1):  # stage-wise: z_k, u_k; then stage k's constraints
+            self._z_index.append(range(len(lbw), len(lbw) + self.nz))
+            w.append(Z[k])
+            lbw += z_lo
+            ubw += z_hi
+            if k == 0:
+                add_g(Z[0][:nx] - x_start, [0.0] * nx, [0.0] * nx)
+                self._g_initial = range(0, nx)
+            if k == N:
+                break
+            self._u_index.append(range(len(lbw), len(lbw) + nu))
+            w.append(U[k])
+            lbw += list(lbu)
+            ubw += list(ubu)
+            first = len(lbg)
+            F = stage_fn(Z[k], U[k], times[k]) if mapped is None else mapped[k]
+            add_g(Z[k + 1] - F, [0.0] * self.nz, [0.0] * self.nz)  # fatrop: x_{k+1} - F
+            if path_fn is not None:
+                gk = path_fn(U[k])
+                add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
+            if state_path_fn is not None:
+                gk = state_path_fn(Z[k], U[k], times[k])
+                add_g(gk, [-math.inf] * gk.numel(), [0.0] * gk.numel())
+            self._g_stage.append(range(first, len(lbg)))
+        xN = Z[N][:nx]
+        if terminal == "fixed":
+            pinned = [i for i in range(nx) if i not in set(free_terminal)]
+            tN = t0 + (Z[N][nx] if self.fixed_time is None else self.fixed_time)
+            yN = xN if terminal_map is None else terminal_map(xN, tN)
+            add_g(ca.vertcat(*[yN[i] - x_goal[i] for i in pinned]), [0.0] * len(pinned), [0.0] * len(pinned))
+        if terminal_path is not None:
+            gN = terminal_path(xN, p)
+            add_g(gN, [-math.inf] * gN.numel(), [0.0] * gN.numel())
+        T = Z[0][nx] if self.fixed_time is None else self.fixed_time
+        cost = Z[0][nx] if self.fixed_time is None else 0
+        if terminal_cost is not None:
+            cost = cost + terminal_cost(xN, p)
+        if stage_cost is not None:  # sum over the nodes after the first, times the interval length
+            for k in range(1, N + 1):
+                Tk = Z[k][nx] if self.fixed_time is None else T
+                cost = cost + stage_cost(Z[k][:nx], p) * Tk / N
+        self.lbw, self.ubw = np.array(lbw, float), np.array(ubw, float)
+        self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
+        nlp = {"x": ca.vertcat(*w), "p": p, "f": cost, "g": ca.vertcat(*g)}
+        opts = _solver_options(solver, solver_options, max_iter, tol)
+        if solver == "fatrop":
+            opts["equality"] = [bool(lo == hi) for lo, hi in zip(lbg, ubg)]
+        self.nlp, self.options = nlp, opts
+        self._solvers = {}  # kind -> nlpsol, each built on first use (solver_for)
+        self.solver_build_s = 0.0
+        self.build_s = time.perf_counter() - tic
+
+    # -- the stage API
+    @property
+    def nw(self) -> int:
+        return len(self.lbw)
+
+    @property
+    def ng(self) -> int:
+        return len(self.lbg)
+
+    def x_slice(self, k: int) -> slice:
+        """Where the state x_k (without T) lies in w, k = 0..N."""
+        idx = self._z_index[k]
+        return slice(idx.start, idx.start + self.nx)
+
+    def u_slice(self, k: int) -> slice:
+        """Where the control u_k lies in w, k = 0..N-1."""
+        idx = self._u_index[k]
+        return slice(idx.start, idx.stop)
+
+    def control_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.u_slice(k)
+        return self.lbw[s].copy(), self.ubw[s].copy()
+
+    def set_control_bounds(self, k: int, lo, hi) -> None:
+        s = self.u_slice(k)
+        self.lbw[s], self.ubw[s] = lo, hi
+
+    def state_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.x_slice(k)
+        return self.lbw[s].copy(), self.ubw[s].copy()
+
+    def shift_indices(self, n: int) -> tuple[list, list, list]:
+        """Index maps for a shift by ``n`` intervals: new[i] = old[map[i]] for the
+        primal w, the bound multipliers lam_w and the constraint multipliers lam_g.
+
+        Primal: stage k takes z_{k+n} and u_{k+n}; past the end the last state and
+        control are repeated.  Multipliers: stage k (its z, u and constraints) takes
+        stage min(k + n, N - 1)'s; the initial-state and terminal rows keep theirs.
+        """
+        N = self.N
+        iw, ilw, ig = [], [], []
+        for k in range(N + 1):
+            iw += list(self._z_index[min(k + n, N)])
+            if k < N:
+                iw += list(self._u_index[min(k + n, N - 1)])
+                src = min(k + n, N - 1)
+                ilw += list(self._z_index[src]) + list(self._u_index[src])
+        ilw += list(self._z_index[N])
+        ig += list(self._g_initial)
+        for k in range(N):
+            ig += list(self._g_stage[min(k + n, N - 1)])
+        ig += list(range(self._g_stage[-1].stop, self.ng))
+        return iw, ilw, ig
+
+    def shift(self, w, lam_w, lam_g, n: int, t0=None):
+        """The primal and both duals shifted by ``n`` intervals (NumPy arrays or
+        CasADi symbols alike), for a receding-horizon warm start.  With ``t0`` (the
+        new plan's start time [s]) the last n states are re-simulated from the
+        shifted ones with the repeated last control, so the tail has no defects
+        (repeating the last state leaves gaps of a few metres, which the solver
+        spends iterations closing)."""
+        iw, ilw, ig = self.shift_indices(n)
+        w_new = w[iw]
+        if t0 is not None and n > 0:
+            w_new = self._rolled_tail(w_new, n, t0)
+        return w_new, lam_w[ilw], lam_g[ig]
+
+    def _rolled_tail(self, w, n: int, t0):
+        N, numeric = self.N, isinstance(w, np.ndarray)
+        z = [w[self._z_index[k].start:self._z_index[k].stop] for k in range(N + 1)]
+        u = [w[self._u_index[k].start:self._u_index[k].stop] for k in range(N)]
+        for k in range(max(N - n, 0), N):
+            T = self.fixed_time if self.fixed_time is not None else z[k][self.nx]
+            zk = self.stage_fn(z[k], u[k], t0 + k * T / N)
+            z[k + 1] = np.asarray(zk).ravel() if numeric else zk
+        parts = [piece for k in range(N + 1) for piece in ([z[k], u[k]] if k < N else [z[k]])]
+        return np.concatenate(parts) if numeric else ca.vertcat(*parts)
+
+    def with_initial_state(self, w, x0):
+        """w with x_0 replaced by ``x0`` (NumPy or CasADi)."""
+        s = self.x_slice(0)
+        if isinstance(w, np.ndarray):
+            w = w.copy()
+            w[s] = x0
+            return w
+        return ca.vertcat(x0, w[s.stop:]) if s.start == 0 else ca.vertcat(w[:s.start], x0, w[s.stop:])
+
+    # -- packing
+    def pack(self, states, controls, t_f=None) -> np.ndarray:
+        """w from states (N+1, nx), controls (N, nu) and t_f; CasADi columns
+        (states nx x N+1, controls nu x N) give a CasADi w."""
+        if isinstance(states, (ca.SX, ca.MX)):
+            parts = []
+            for k in range(self.N + 1):
+                parts += [states[:, k]] + ([t_f] if self.fixed_time is None else [])
+                if k < self.N:
+                    parts.append(controls[:, k])
+            return ca.vertcat(*parts)
+        w = np.zeros(self.nw)
+        for k in range(self.N + 1):
+            w[self.x_slice(k)] = states[k]
+            if self.fixed_time is None:
+                w[self._z_index[k].stop - 1] = t_f
+        for k in range(self.N):
+            w[self.u_slice(k)] = controls[k]
+        return w
+
+    def unpack(self, w):
+        w = np.asarray(w).ravel()
+        states = np.array([w[self.x_slice(k)] for k in range(self.N + 1)])
+        controls = np.array([w[self.u_slice(k)] for k in range(self.N)])
+        t_f = self.fixed_time if self.fixed_time is not None else float(w[self._z_index[0].stop - 1])
+        return states, controls, t_f
+
+    @property
+    def solver(self):
+        """The NLP solver with its default options (built on first use)."""
+        return self.solver_for("cold")
+
+    def warm_solver(self):
+        """The solver for warm starts from a point and its multipliers (IPOPT_WARM)."""
+        return self.solver_for("warm")
+
+    def solver_for(self, kind: str):
+        """The nlpsol instance for ``kind``, built once, on first use (its build time is
+        added to ``solver_build_s``): "cold" with the default options; "warm" (IPOPT:
+        start at the given point and multipliers); "seeded" (IPOPT: a start that is an
+        optimum of a nearby problem, e.g. the relaxed one, without multipliers).  For
+        fatrop and sqpmethod all kinds are one instance (they take a start as it is, and
+        two fatrop instances cannot share one generated C file)."""
+        kind = kind if self.solver_name == "ipopt" else "cold"
+        if kind not in self._solvers:
+            tic = time.perf_counter()
+            opts = copy.deepcopy(self.options)
+            if kind != "cold":
+                opts["ipopt"].update(IPOPT_WARM if kind == "warm" else IPOPT_SEEDED)
+                opts["ipopt"].update(self.warm_ipopt if kind == "warm" else {})  # a caller's own, last
+            self._solvers[kind] = interruptible(ca.nlpsol, f"ocp_{kind}" if kind != "cold" else "ocp",
+                                                self.solver_name, self.nlp, opts)  # seconds at 1000 nodes
+            self.solver_build_s += time.perf_counter() - tic
+        return self._solvers[kind]
+
+    def kkt_function(self) -> ca.Function:
+        """(w, p, lam_w, lam_g) -> (primal violation, |grad L|_inf): the first-order
+        optimality check of a returned point, so a success flag does not depend on
+        a solver's own report (generated solvers return 0 whatever happened)."""
+        w, p = self.nlp["x"], self.nlp["p"]
+        lam_w, lam_g = type(w).sym("lam_w", self.nw), type(w).sym("lam_g", self.ng)
+        g = self.nlp["g"]
+        grad_L = ca.gradient(self.nlp["f"], w) + ca.mtimes(ca.jacobian(g, w).T, lam_g) + lam_w
+        parts = [ca.fmax(ca.DM(self.lbg) - g, g - ca.DM(self.ubg)), ca.fmax(ca.DM(self.lbw) - w, w - ca.DM(self.ubw))]
+        viol = ca.fmax(ca.mmax(ca.vertcat(*parts)), 0)
+        return ca.Function("kkt", [w, p, lam_w, lam_g], [viol, ca.norm_inf(grad_L)],
+                           ["w", "p", "lam_w", "lam_g"], ["primal_violation", "dual_residual"])
+
+    @property
+    def total_build_s(self) -> float:
+        """The graph's build and every solver instance built so far [s]."""
+        return self.build_s + self.solver_build_s
+
+    def solve(self, p, w0, lam_w0=None, lam_g0=None, warm=False, seeded=False) -> Solution:
+        """One solve from ``w0`` (and multipliers when ``warm``); ``seeded`` when w0 is an
+        optimum of a nearby problem.  The solve time excludes building the solver."""
+        solver = self.solver_for("warm" if warm else "seeded" if seeded else "cold")
+        args = dict(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        args.update({k: v for k, v in (("lam_x0", lam_w0), ("lam_g0", lam_g0)) if v is not None})
+        tic = time.perf_counter()
+        with CtrlC(stop=True):  # Ctrl-C stops the solver, whose return status hides it: raised here
+            out = solver(**args)
+        solve_s = time.perf_counter() - tic
+        return self.solution(out, solver.stats(), solve_s)
+
+    def solution(self, out, stats, solve_s) -> Solution:
+        """A :class:`Solution` from a solver call's outputs and stats."""
+        w = np.asarray(out["x"]).ravel()
+        gval = np.asarray(out["g"]).ravel()
+        viol = float(np.max(np.concatenate([self.lbg - gval, gval - self.ubg, [0.0]])))
+        viol = max(viol, float(np.max(np.concatenate([self.lbw - w, w - self.ubw, [0.0]]))))
+        states, controls, t_f = self.unpack(w)
+        return Solution(states, controls, t_f, w, np.asarray(out["lam_x"]).ravel(),
+                        np.asarray(out["lam_g"]).ravel(), bool(stats.get("success", False)),
+                        solver_status(stats), int(stats.get("iter_count", 0)), solve_s, float(out["f"]), viol)
+
+
+def solver_status(stats: dict) -> str:
+    """A solver's return status as text (fatrop reports a number)."""
+    status = stats.get("return_status", "")
+    if not isinstance(status, str):
+        status = str(stats.get("unified_return_status", status))
+    return status
+
+
+def _solver_options(solver, user, max_iter, tol):
+    opts = copy.deepcopy(SOLVER_DEFAULTS[solver])
+    if solver == "ipopt":
+        opts["ipopt"].update({"max_iter": max_iter, "tol": tol, "constr_viol_tol": tol})
+    elif solver == "fatrop":
+        # fatrop stalls short of 1e-8 on these problems at a feasible optimum: ask 1e-6 at most
+        opts["fatrop"].update({"max_iter": max_iter, "tol": max(tol, 1e-6)})
+    else:
+        # SQP needs a good start (the relaxed seed gives one): cap its iterations
+        opts.update({"max_iter": min(max_iter, 100), "tol_pr": tol, "tol_du": tol})
+    for key, value in (user or {}).items():
+        if isinstance(value, dict) and isinstance(opts.get(key), dict) and key != "qpsol_options":
+            opts[key].update(value)
+        else:
+            opts[key] = value
+    return opts
