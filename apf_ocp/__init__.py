@@ -18,7 +18,7 @@ from .scenario.scenario import Scenario
 from .scenario.scenario_file import load_scenario, scenario_from_dict
 from .scenario.settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
 from .world.gridded import GridField, read_grid
-from .time_to_go.field import TimeToGo, time_to_go  # the function: apf_ocp.time_to_go(scenario)
+from .zermelo.field import TimeToGo, time_to_go  # the function: apf_ocp.time_to_go(scenario)
 from .world import vehicles, potentials, fields
 from .figures import plots
 
@@ -28,6 +28,9 @@ from .figures import plots
 for _module in (vehicles, potentials, fields, plots):
     _sys.modules.setdefault(f"{__name__}.{_module.__name__.rsplit('.', 1)[1]}", _module)
 del _module
+# ``from apf_ocp.time_to_go import TimeToGo`` reads the field's module, as before; the attribute
+# apf_ocp.time_to_go is the function (below); the subpackage is apf_ocp.zermelo
+_sys.modules.setdefault(f"{__name__}.time_to_go", _sys.modules[f"{__name__}.zermelo.field"])
 
 from .version import __version__  # noqa: E402
 __all__ = ["solve", "METHODS", "ScenarioError", "Scenario", "Island", "APFSettings", "Mission", "OCPSettings", "ContinuousSettings", "HybridSettings", "TimeToGoSettings", "load_scenario",

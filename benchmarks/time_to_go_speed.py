@@ -1,12 +1,21 @@
 """What the time-to-go field costs, and how its error falls with the grid (issue 13).
 
-    python benchmarks/time_to_go_speed.py [--repeats 3] [--json OUT]
+    python benchmarks/time_to_go_speed.py [--repeats 3] [--json OUT] [--targets-only]
 
 The Table 3.1 stream (Eq. 3.1-3.4) with a heading boat at 15 m/s, start A = (80, 0),
 goal B = (120, 200), the river between its banks over x in [0, 300] m.  For each grid
 spacing: the median solve time over ``--repeats`` runs (one process, after one
 untimed warm-up), the sweeps, T(A), and its error against the minimum-time OCP at
 N = 200 (the reference; its own discretization error is far below the grid's).
+
+Then the two targets of issue 24 (part 4), each at the default resolution
+(apf_ocp/zermelo/grid.py), medians over ``--repeats`` runs after one untimed warm-up,
+the grid's build (the current and the obstacle cost on the nodes) timed apart from the HJB
+solve (``info["solve_s"]``):
+
+- the Table 3.1 field itself (the sailboat, problems/thesis/sailboat_table_3_1.toml);
+- Betts's Zermelo problem: current (-y, 0), speed 1 m/s, goal (0, 0), start (3.5, -1.8),
+  exact minimum time 5.26493 s; its relative error at the default spacing h and at h/2.
 """
 from __future__ import annotations
 
@@ -19,20 +28,75 @@ import time
 from pathlib import Path
 
 import apf_ocp
-from apf_ocp.time_to_go.field import time_to_go
+from apf_ocp.zermelo.field import time_to_go
 from apf_ocp.world.vehicles import HeadingBoat
 
 ROOT = Path(__file__).resolve().parents[1]
 SAILBOAT = ROOT / "problems" / "thesis" / "sailboat_table_3_1.toml"
 SPACINGS = (4.0, 2.0, 1.0)
 BOUNDS = (0.0, 300.0, 0.0, 200.0)
+#: Betts's Zermelo problem: its exact minimum time [s] from BETTS_START to the origin
+BETTS_T = 5.26493
+BETTS_START = (3.5, -1.8)
+
+
+def betts_scenario():
+    """Betts's Zermelo problem (current (-y, 0), a 1 m/s heading boat, goal at the origin), its
+    grid allowed past the default node cap so that h/2 fits."""
+    sc = apf_ocp.Scenario(name="betts", current=lambda x, y: (-y, 0.0 * x), vehicle=HeadingBoat(speed=1.0),
+                          start=BETTS_START, goal=(0.0, 0.0), mission=apf_ocp.Mission(finish="goal"))
+    return sc.replace(time_to_go=apf_ocp.TimeToGoSettings(max_cells=1_000_000))
+
+
+def timed(scenario, repeats, resolution=None):
+    """(the last TimeToGo, median total [s], median solve [s], median build [s]) over ``repeats`` runs."""
+    total, solve = [], []
+    ttg = None
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        ttg = time_to_go(scenario, resolution=resolution)
+        total.append(time.perf_counter() - tic)
+        solve.append(ttg.info["solve_s"])
+    build = [t - s for t, s in zip(total, solve)]
+    return ttg, statistics.median(total), statistics.median(solve), statistics.median(build)
+
+
+def targets(repeats):
+    """The issue 24 figures: the Table 3.1 field and Betts at the default resolution (and Betts at h/2)."""
+    sail = apf_ocp.load_scenario(SAILBOAT)
+    time_to_go(sail)  # warm-up
+    ttg, total, solve, build = timed(sail, repeats)
+    out = {"table_3_1": {"spacing_m": ttg.resolution, "nodes": int(ttg.values.size), "median_total_s": total,
+                         "median_solve_s": solve, "median_build_s": build, "sweeps": ttg.info["sweeps"]}}
+    betts = betts_scenario()
+    h = time_to_go(betts).resolution  # warm-up, and the default spacing
+    for name, res, n in (("betts", None, repeats), ("betts_half", 0.5 * h, 1)):
+        ttg, total, solve, build = timed(betts, n, res)
+        T = ttg(*BETTS_START)
+        out[name] = {"spacing_m": ttg.resolution, "nodes": int(ttg.values.size), "median_total_s": total,
+                     "median_solve_s": solve, "median_build_s": build, "sweeps": ttg.info["sweeps"],
+                     "T_s": T, "relative_error": (T - BETTS_T) / BETTS_T}
+    print("| case | spacing [m] | nodes | median solve [s] | median build [s] | sweeps | T [s] | error |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, r in out.items():
+        err = f"{100 * r['relative_error']:+.4f}%" if "T_s" in r else ""
+        T = f"{r['T_s']:.5f}" if "T_s" in r else ""
+        print(f"| {name} | {r['spacing_m']:.4g} | {r['nodes']} | {r['median_solve_s']:.2f} | {r['median_build_s']:.3f} | "
+              f"{r['sweeps']} | {T} | {err} |")
+    return out
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--targets-only", action="store_true", help="only the issue 24 figures (Table 3.1, Betts)")
     args = parser.parse_args(argv)
+    if args.targets_only:
+        issue_24 = targets(args.repeats)
+        if args.json:
+            args.json.write_text(json.dumps({"targets": issue_24}, indent=1))
+        return
     sc = apf_ocp.load_scenario(SAILBOAT, ["mission.finish='goal'"]).replace(vehicle=HeadingBoat(speed=15.0),
                                                                                wind=None)
     reference = apf_ocp.solve(sc.replace(ocp=apf_ocp.OCPSettings(nodes=200)), "ocp").t_f
@@ -56,8 +120,9 @@ def main(argv=None):
             order = f"{math.log(abs(rows[k - 1]['error_s']) / abs(r['error_s'])) / math.log(2):.2f}"
         print(f"| {r['spacing_m']:g} | {r['nodes']} | {r['median_s']:.2f} | {r['sweeps']} | {r['T_A']:.5f} | "
               f"{r['error_s']:+.5f} | {order} |")
+    issue_24 = targets(args.repeats)
     if args.json:
-        args.json.write_text(json.dumps({"reference_t_f": reference, "rows": rows}, indent=1))
+        args.json.write_text(json.dumps({"reference_t_f": reference, "rows": rows, "targets": issue_24}, indent=1))
 
 
 if __name__ == "__main__":

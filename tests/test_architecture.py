@@ -286,18 +286,47 @@ def test_the_public_names_and_the_old_module_paths_import():
     assert Motorboat.__module__ == "apf_ocp.world.vehicles"
     assert callable(importlib.import_module("apf_ocp.codegen").generate)
     assert callable(importlib.import_module("apf_ocp.benchmark").load_spec)
-    assert callable(apf_ocp.time_to_go)  # the function, though apf_ocp.time_to_go is also a subpackage
+    assert callable(apf_ocp.time_to_go)  # the function; its old module path still imports:
+    from apf_ocp.time_to_go import TimeToGo, sustained_speed
+    assert TimeToGo is apf_ocp.zermelo.field.TimeToGo and callable(sustained_speed)
 
 
-def test_caches_on_disk_are_keyed_on_every_module_of_the_package():
-    """A C export's hash and a time-to-go field's file name include the package's source: every
-    module in every subpackage (a changed vehicle or field must compute them again), not only
-    the cache's own folder."""
-    from apf_ocp.fingerprint import source_digest, source_files
-    hashed = {p.relative_to(PACKAGE).as_posix() for p in source_files()}
-    assert hashed == {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py")}
-    assert {"world/vehicles.py", "time_to_go/field.py", "guidance/apf.py", "api.py"} <= hashed
-    assert len(source_digest()) == 64
+def test_caches_on_disk_are_keyed_on_every_module_of_the_package(monkeypatch):
+    """A C export's hash and a time-to-go field's file name change with the package's source:
+    every module in every subpackage (a changed vehicle or field must compute them again), not
+    only the cache's own folder."""
+    import os
+
+    import apf_ocp
+    from apf_ocp import fingerprint
+    from apf_ocp.codegen import manifest
+    from apf_ocp.codegen.manifest import CodegenSettings
+    from apf_ocp.zermelo import field
+    walked = {os.path.relpath(os.path.join(root, f), PACKAGE).replace(os.sep, "/")
+              for root, _, names in os.walk(PACKAGE) for f in names if f.endswith(".py")}
+    assert {p.relative_to(PACKAGE).as_posix() for p in fingerprint.source_files()} == walked
+    assert {"world/vehicles.py", "zermelo/field.py", "guidance/apf.py", "api.py"} <= walked
+    sc = apf_ocp.load_scenario(PACKAGE.parent / "problems" / "thesis" / "motorboat.toml")
+    keys = []
+    for code in ("one source", "another source"):
+        monkeypatch.setattr(fingerprint, "source_digest", lambda code=code: code)  # read at call time
+        monkeypatch.setattr(manifest, "source_digest", lambda code=code: code)  # imported by name
+        keys.append((field._disk_path(sc, (1.0, None, 1.0)), manifest.export_hash(sc, "apf", CodegenSettings())))
+    assert keys[0][0] != keys[1][0] and keys[0][1] != keys[1][1]
+
+
+def test_every_module_is_reachable_by_its_dotted_path():
+    """``import apf_ocp.a.b as m`` walks attributes: no public name may shadow a subpackage or a
+    module (apf_ocp.time_to_go is the function, so the field's subpackage is apf_ocp.zermelo;
+    apf_ocp.codegen.build is the function, so the compiler's module is codegen/toolchain.py)."""
+    import functools
+    import importlib
+
+    for name in modules():
+        if name.endswith("__main__"):
+            continue
+        module = importlib.import_module(name)
+        assert functools.reduce(getattr, name.split(".")[1:], importlib.import_module("apf_ocp")) is module, name
 
 
 if __name__ == "__main__":  # python tests/test_architecture.py OTHER/apf_ocp

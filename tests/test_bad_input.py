@@ -328,7 +328,7 @@ def test_result_from_good_json_and_files(tmp_path):
 
 
 def test_plots_is_an_attribute_of_the_package_and_cheap_to_import():
-    code = "import sys, apf_ocp; apf_ocp.figures.plots.plot_trajectories; print('matplotlib' in sys.modules)"
+    code = "import sys, apf_ocp; apf_ocp.plots.plot_trajectories; apf_ocp.figures.plots.plot_trajectories; print('matplotlib' in sys.modules)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
 

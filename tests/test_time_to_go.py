@@ -12,7 +12,7 @@ import pytest
 
 import apf_ocp
 from apf_ocp.errors import ScenarioError
-from apf_ocp.time_to_go.field import time_to_go
+from apf_ocp.zermelo.field import time_to_go
 from apf_ocp.world.vehicles import HeadingBoat, Motorboat
 
 from test_zermelo import PROFILES, reference, uniform_reference
@@ -157,7 +157,7 @@ def test_in_still_water_the_time_to_go_potential_is_the_quadratic_one():
 def test_the_sailboats_speed_is_its_best_acceleration_along_the_heading():
     """V(heading) = sqrt(a d) / 2 with a the push circle's extent along the heading plus the
     drag's along -y: R (1 + cos(th - beta)) + D max(0, -sin th) (Eq. 3.7, A.1)."""
-    from apf_ocp.time_to_go.field import sustained_speed
+    from apf_ocp.zermelo.field import sustained_speed
     sc = apf_ocp.load_scenario(SAILBOAT)
     V, speed = sustained_speed(sc)
     d = math.hypot(40.0, 200.0)
@@ -398,7 +398,7 @@ def test_the_field_goes_on_rising_outside_its_box():
 def test_the_field_is_cached_on_disk_by_the_scenarios_hash(tmp_path, monkeypatch):
     """A second scenario object with the same content loads the field (same values, no
     solve); another scenario misses; a corrupt file is solved again, not trusted."""
-    from apf_ocp.time_to_go.field import cached_time_to_go
+    from apf_ocp.zermelo.field import cached_time_to_go
     monkeypatch.setenv("APF_OCP_CACHE", str(tmp_path))
     path = ROOT / "problems" / "thesis" / "motorboat.toml"
     first = cached_time_to_go(apf_ocp.load_scenario(path), resolution=8.0)
@@ -427,7 +427,7 @@ def two_islands(gap, **settings):
 def test_the_default_grid_resolves_the_narrowest_water():
     """time_to_go.resolution = 0 (the default): the box's longer side over 200, finer where
     the water is narrow (time_to_go.cells_across = 8 cells across the narrowest gap)."""
-    from apf_ocp.time_to_go.grid import default_bounds, grid_spacing, narrowest_water
+    from apf_ocp.zermelo.grid import default_bounds, grid_spacing, narrowest_water
     plain = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "island.toml")
     assert narrowest_water(plain) == pytest.approx(85.0)  # island to bank: 100 - 15
     box = default_bounds(plain)
@@ -442,7 +442,7 @@ def test_the_default_grid_resolves_the_narrowest_water():
 
 
 def test_a_grid_beyond_max_cells_is_refused_when_given_and_coarsened_when_chosen():
-    from apf_ocp.time_to_go.grid import default_bounds, grid_spacing
+    from apf_ocp.zermelo.grid import default_bounds, grid_spacing
     sc = two_islands(1.0)                        # 1 m gap: 0.125 m cells would be 3.1 million nodes
     box = default_bounds(sc)
     with pytest.warns(UserWarning, match="time_to_go.max_cells = 100000"):
@@ -457,7 +457,7 @@ def test_a_grid_beyond_max_cells_is_refused_when_given_and_coarsened_when_chosen
 
 def test_the_resolution_key_sets_the_grid_and_the_cache_key(tmp_path, monkeypatch):
     """time_to_go.resolution is part of the scenario, so of the field's disk cache key."""
-    from apf_ocp.time_to_go.field import cached_time_to_go
+    from apf_ocp.zermelo.field import cached_time_to_go
     monkeypatch.setenv("APF_OCP_CACHE", str(tmp_path))
     path = ROOT / "problems" / "thesis" / "motorboat.toml"
     coarse = cached_time_to_go(apf_ocp.load_scenario(path, ["time_to_go.resolution=10"]))

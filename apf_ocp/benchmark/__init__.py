@@ -7,7 +7,7 @@ record (:mod:`~apf_ocp.benchmark.measure`), written to ``DIR/results.json`` and
 ``report.md`` and the figures, and ``--baseline`` marks regressions (exit 3).
 See docs/benchmarks.md.
 
-Layer 11: imports ``api``, ``codegen``, ``ocp`` and the layers below.
+Imports ``api``, ``codegen``, ``ocp`` and the layers below.
 """
 from __future__ import annotations
 

@@ -2,8 +2,8 @@
 ``plot`` (``solve.py``), and the helpers they share (``support.py``: output paths checked
 before any work, the log, progress).
 
-Layer 12, the top: it may import every other component.
+The top layer: it may import every other component.
 """
-from .commands import main
+from .commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, main
 
-__all__ = ["main"]
+__all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED"]

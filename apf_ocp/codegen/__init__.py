@@ -8,7 +8,7 @@ Path`` compiles it into ``out_dir/bin/closed_loop`` (the harness) and
 Python through ``casadi.external``).  Generate and build are separate steps, as
 in acados.  See docs/codegen.md.
 
-Layer 9: imports ``ocp``, ``guidance`` and everything below them; ``api`` imports its C backend.
+Imports ``ocp``, ``guidance`` and everything below them; ``api`` imports its C backend.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ import casadi as ca
 from ..version import __version__
 from ..errors import ScenarioError
 from ..scenario.settings import QPSOLS
-from .build import build, casadi_dir, linked_libraries
+from .toolchain import build, casadi_dir, linked_libraries
 from .exports import METHODS, SOLVERS, export
 from .manifest import CodegenSettings, Manifest, export_hash
 from .writer import write

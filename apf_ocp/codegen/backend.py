@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..resources import cache_root
 from ..errors import ScenarioError
-from .build import build
+from .toolchain import build
 from .exports import SOLVERS
 from .manifest import CodegenSettings, export_hash
 

@@ -9,7 +9,7 @@ import casadi as ca
 
 from ..sim.results import write_text_atomic
 from ..version import __version__
-from .build import library_flag
+from .toolchain import library_flag
 from .exports import Export, renamed
 from .manifest import TEMPLATES
 

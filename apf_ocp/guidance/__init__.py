@@ -2,6 +2,6 @@
 continuous-control law, the RH-APF hybrid with its RH update, terminal costs and end game), and
 the APF rollout as a guess for an NLP.
 
-Layer 7: imports the foundation, ``world``, ``time_to_go``, ``model`` and ``sim``; never ``ocp``
+Imports the foundation, ``world``, ``zermelo``, ``model`` and ``sim``; never ``ocp``
 (the OCP seeds from the APF rollout, so it sits above).
 """

@@ -46,7 +46,6 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
     time t [s] over ``nlp``'s horizon in the planner's model (intervals of ``dt``),
     as a guess for an RH NLP: controls clipped into the bounds, or mapped to the
     relaxed control set.  One Function, so the RH update can form its own cold start."""
-    from ..guidance.apf import initial_memory
     nx = planner.nx
     x, mem, t = ca.SX.sym("x", nx), ca.SX.sym("memory", len(initial_memory())), ca.SX.sym("t")
     u, mem_next, _, _ = law_function(x, mem, t)

@@ -33,7 +33,7 @@ import math
 import casadi as ca
 
 from ..errors import ScenarioError
-from ..time_to_go.field import cached_time_to_go
+from ..zermelo.field import cached_time_to_go
 from ..world.vehicles import Motorboat, Sailboat
 
 #: the time-to-go terminal's braking, as a fraction of the vehicle's (measured on the Table 3.4

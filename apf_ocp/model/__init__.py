@@ -3,8 +3,8 @@ Scenario's CasADi Functions, true and planner), the discrete models (RK4, the th
 closed-form step) and the multiple-shooting transcription that builds every NLP (the
 minimum-time OCP's and the receding-horizon one's).
 
-Layer 4: imports the foundation, ``world`` and ``scenario``.
+Imports the foundation, ``world`` and ``scenario``.
 """
-from .model import Model, compile_model, ground_frame
+from .model import RK4_SUBSTEPS, Model, compile_model, ground_frame
 
-__all__ = ["Model", "compile_model", "ground_frame"]
+__all__ = ["Model", "compile_model", "ground_frame", "RK4_SUBSTEPS"]

@@ -12,7 +12,7 @@ are solved and the best optimum is kept.
 This module is the public face; the parts live in :mod:`apf_ocp.ocp.problem` (the NLPs),
 :mod:`apf_ocp.ocp.search` (the starts) and :mod:`apf_ocp.ocp.run` (the Result).
 
-Layer 8: imports ``guidance`` (the APF rollout seed) and every layer below it.
+Imports ``guidance`` (the APF rollout seed) and every layer below it.
 """
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ScenarioError
-from ..time_to_go.field import cached_time_to_go
+from ..zermelo.field import cached_time_to_go
 from ..sim.simulate import goal_state, initial_state
 from ..model.transcription import Solution
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..guidance.apf_rollout import apf_guess
 from .initial_guess import detour_guesses, guesses, interpolate_solution, time_to_go_guess
-from ..time_to_go.field import cached_time_to_go
+from ..zermelo.field import cached_time_to_go
 from .problem import REFINE, OCPProblem, coarse_problem, relaxed_problem
 
 

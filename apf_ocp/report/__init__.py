@@ -1,7 +1,7 @@
 """``apf-ocp reproduce``: the studies' data rendered as ``report.md`` with figures, beside
 the thesis's tables; its formatting (numbers, tables, note templates).
 
-Layer 11: imports ``studies``, ``figures``, ``sim`` (Results) and the foundation.
+Imports ``studies``, ``figures``, ``sim`` (Results) and the foundation.
 """
 from .report import reproduce
 

@@ -1,7 +1,7 @@
 """A whole problem as data: the settings dataclasses, the frozen :class:`Scenario`, and the
 readers of scenario and stream files (TOML keys to dataclasses, ``--set`` overrides).
 
-Layer 3: imports the foundation, ``world`` and ``time_to_go`` (the time-to-go attractive
+Imports the foundation, ``world`` and ``zermelo`` (the time-to-go attractive
 potential).
 """
 from .scenario import Scenario

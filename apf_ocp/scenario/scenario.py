@@ -20,7 +20,7 @@ from ..world import potentials as P
 from ..checks import number, string, vector2
 from ..errors import ScenarioError
 from ..world.gridded import grid_fields
-from ..time_to_go.field import cached_time_to_go
+from ..zermelo.field import cached_time_to_go
 from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
 from ..world.islands import Island, check_outside
 from ..world.vehicles import KinematicSailboat, Sailboat, Vehicle

@@ -2,5 +2,5 @@
 banks and islands on the substeps, the metrics, and the :class:`Result` every method returns
 (JSON round trip, atomic writes).
 
-Layer 5: imports the foundation, ``world`` and ``model``.
+Imports the foundation, ``world`` and ``model``.
 """

@@ -5,7 +5,7 @@ and :mod:`.chapter4` (Tables 4.1-4.3).  Each study runs the scenario files of
 ``problems/thesis`` with ``--set``-style overrides, so every number in the report
 can be re-run from the CLI with the same keys; :mod:`apf_ocp.report` renders them.
 
-Layer 11: imports ``api``, ``ocp``, ``scenario``, ``sim`` and the foundation.
+Imports ``api``, ``ocp``, ``scenario``, ``sim`` and the foundation.
 """
 from ..resources import thesis_file
 from . import chapter3, chapter4

@@ -1,7 +1,7 @@
 """Studies at scale: parameter sweeps and Monte Carlo runs on Dask, resumable, with
 statistics and plots (docs/sweeps.md).
 
-Layer 11: imports ``api``, ``scenario``, ``sim`` (Results) and the foundation.
+Imports ``api``, ``scenario``, ``sim`` (Results) and the foundation.
 """
 from .engine import EXECUTORS, run_sweep
 from .report import clopper_pearson, sweep_report

@@ -2,5 +2,5 @@
 expression strings, gridded data and their splines), islands and the domain's banks, the
 vehicles' dynamics and their relaxed control sets, and the attractive and repulsive potentials.
 
-Layer 1: imports only the foundation modules (``errors``, ``checks``).
+Imports only the foundation modules (``errors``, ``checks``).
 """

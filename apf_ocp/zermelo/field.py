@@ -2,7 +2,7 @@
 from every point of a grid, from the same model as every method (its current Function),
 as a CasADi interpolant with exact gradient.
 
-``time_to_go(scenario)`` solves Zermelo's HJB equation on a grid (:mod:`apf_ocp.time_to_go.hjb`)
+``time_to_go(scenario)`` solves Zermelo's HJB equation on a grid (:mod:`apf_ocp.zermelo.hjb`)
 and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
 position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
 optimal path from a start, following -grad T) and ``plot``.
