@@ -279,3 +279,83 @@ def test_a_users_own_law_runs_through_the_one_loop():
     assert r.counters["limited_steps"] == 0
     assert r.counters["max_command_ratio"] == pytest.approx(0.5 / sc.vehicle.accel_max, rel=1e-12)
     assert r.compute.steps == len(r.controls["t"]) - 1
+
+
+# ------------------------------------------------------------------ the real-time iteration (hybrid.scheme = "rti")
+
+TABLE_3_1 = (SAILBOAT_TOML, MOTORBOAT_TOML)
+
+
+def time_to_go(path, *overrides):
+    return apf_ocp.load_scenario(path, ["hybrid.terminal='time_to_go'", "stream.u_max=5", *overrides])
+
+
+def test_the_rti_qp_has_hpipms_stage_structure_and_its_step_matches_a_full_warm_solve():
+    """The QP rows in HPIPM's order (each stage's gap rows, then its own constraints), and one step
+    from the shifted optimum at a slightly moved state lands near the full warm solve's optimum
+    (a Newton-type step from a nearby point, damped by the Hessian's margin: the distance to the
+    optimum shrinks more than tenfold)."""
+    sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
+    rh = SoundRH(sc)
+    order, nx, nu, ng = rh.rti.structure
+    N = rh.nlp.N
+    assert sorted(order) == list(range(rh.nlp.ng))
+    assert nx == [4] * (N + 1) and nu == [2] * N + [0] and sum(nx[1:]) + sum(ng) == rh.nlp.ng
+    assert ng[0] >= 4  # the initial-state rows are stage 0's constraints
+    x0 = initial_state(sc)
+    first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
+    n = sc.hybrid.applied
+    ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, n, t0=0.5)
+    x1 = first.states[n] + np.array([0.01, -0.02, 0.001, 0.0])
+    w, lam_w, lam_g = (np.asarray(v).ravel() for v in rh.rti.iterate(x1, ws, lws, lgs, 0.5))
+    ref = rh.nlp.solve(rh.parameters(x1, 0.5), rh.nlp.with_initial_state(ws, x1), lws, lgs, warm=True)
+    assert ref.success
+    np.testing.assert_allclose(w[rh.nlp.x_slice(0)], x1, atol=1e-9)  # the measurement is embedded
+    assert np.max(np.abs(w - ref.w)) < 0.1 * np.max(np.abs(ws - ref.w))
+    # the preparation does not see the measurement
+    assert not any(rh.rti.prepare.name_in(i) == "x" for i in range(rh.rti.prepare.n_in()))
+
+
+def test_a_rejected_rti_step_falls_back_to_the_full_solve(monkeypatch):
+    """With bounds no step meets, the update Function returns the full warm solve's point."""
+    from apf_ocp.guidance import rti
+    monkeypatch.setattr(rti, "RTI_PRIMAL_TOL", -1.0)
+    sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
+    n = sc.hybrid.applied
+    x1 = first.states[n] + np.array([0.01, -0.02, 0.001, 0.0])
+    out = rh.function(x1, first.w, first.lam_w, first.lam_g, 1, 0.5)
+    ws, lws, lgs = rh.nlp.shift(first.w, first.lam_w, first.lam_g, n, t0=0.5)
+    ref = rh.nlp.solve(rh.parameters(x1, 0.5), rh.nlp.with_initial_state(ws, x1), lws, lgs, warm=True)
+    step = np.asarray(rh.rti.iterate(x1, ws, lws, lgs, 0.5)[0]).ravel()
+    assert int(out[5]) == 1 and ref.success
+    np.testing.assert_allclose(np.asarray(out[2]).ravel(), ref.w, rtol=0, atol=1e-9)
+    assert np.max(np.abs(step - ref.w)) > 1e-6  # and that is not the RTI step's point
+    assert float(out[6]) <= 1e-5 and float(out[7]) <= 1e-3  # the strict check of the full solve
+
+
+@pytest.mark.parametrize("path", TABLE_3_1)
+def test_rti_reaches_the_goal_as_the_full_scheme_does(path):
+    """Table 3.1 sailboat and the thesis motorboat (U_max = 5, time-to-go terminal): the RTI run
+    has the full scheme's status and a final time within one and a half hybrid steps of it (the
+    sailboat's RTI plans brake a step early: 0.5-0.6 s later, the motorboat's agree to 0.01 s)."""
+    full = apf_ocp.solve(time_to_go(path), "hybrid")
+    sc = time_to_go(path, "hybrid.scheme='rti'")
+    fast = apf_ocp.solve(sc, "hybrid")
+    assert fast.status == full.status == "converged", fast.message
+    assert abs(fast.t_f - full.t_f) <= 1.5 * sc.hybrid.step
+    assert fast.counters["fallback_steps"] == 0
+    assert fast.position_error <= sc.mission.goal_tol and fast.final_speed <= sc.mission.speed_tol
+
+
+@pytest.mark.parametrize("override, words", [("hybrid.scheme='newton'", "choose one of full, rti"),
+                                              ("hybrid.scheme=1", "expected one of"),
+                                              ("hybrid.formulation='thesis'", "formulation/backend"),
+                                              ("hybrid.backend='c'", "not sound/c")])
+def test_bad_scheme_input_names_the_key(override, words):
+    extra = [] if "scheme=" in override else ["hybrid.scheme='rti'"]
+    with pytest.raises(apf_ocp.ScenarioError) as err:
+        apf_ocp.load_scenario(MOTORBOAT_TOML, [override, *extra])
+    assert "hybrid.scheme" in str(err.value) and words in str(err.value)

@@ -58,6 +58,7 @@ from ..world.vehicles import Sailboat
 from .apf import APFGuidance
 from .capture import CAPTURE_WITHIN, Capture
 from .rh_update import RHUpdate, solver_options
+from .rti import RealTimeIteration, rti_qpsol
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 from .thesis_rh import ThesisRH
 
@@ -121,6 +122,8 @@ class SoundRH(RHUpdate):
                                    terminal_map=ground_frame(self.planner, nx) if vehicle.has_velocity_state else None)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
                                     self.relaxation)
+        self.rti = RealTimeIteration(self.nlp, self.parameters(np.zeros(nx))[nx:2 * nx],
+                                     rti_qpsol(hyb.qpsol)) if hyb.scheme == "rti" else None
         self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
 
@@ -146,9 +149,15 @@ class SoundRH(RHUpdate):
         def cold():  # from the APF's rollout: the update needs no guess from outside
             return nlp.solver(x0=self.guess(x, t), **bounds)
 
+        def full_warm(xs, ws, lws, lgs, ts):
+            box = {k: v for k, v in bounds.items() if k != "p"}
+            return nlp.warm_solver()(x0=nlp.with_initial_state(ws, xs), lam_x0=lws, lam_g0=lgs,
+                                     p=ca.vertcat(xs, goal, ts), **box)
+
         def warm():
-            return nlp.warm_solver()(x0=nlp.with_initial_state(w_shift, x), lam_x0=lw_shift, lam_g0=lg_shift,
-                                     **bounds)
+            if self.rti is not None:  # hybrid.scheme = "rti": one SQP step, the full solve its fallback
+                return self.rti.update(x, t, w_shift, lw_shift, lg_shift, full_warm)
+            return full_warm(x, w_shift, lw_shift, lg_shift, t)
 
         def applied_u(w):
             cols = [w[nlp.u_slice(k)] for k in range(n)]

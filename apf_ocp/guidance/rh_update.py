@@ -67,9 +67,12 @@ class RHUpdate:
         for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
             sol = solve()
             w, lw, lg = sol["x"], sol["lam_x"], sol["lam_g"]
-            viol, dual = kkt(w, p, lw, lg)
-            finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
-            ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
+            if "ok" in sol:  # checked already (the real-time iteration: its own bounds, then the full solve's)
+                ok, viol, dual = sol["ok"], sol["viol"], sol["dual"]
+            else:
+                viol, dual = kkt(w, p, lw, lg)
+                finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
+                ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
             u, dt = applied_u(w), applied_dt(w)
             branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t],
                                         [u, dt, w, lw, lg, ok, viol, dual]))

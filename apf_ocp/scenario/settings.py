@@ -33,6 +33,7 @@ FORMULATIONS = ("sound", "thesis")
 BACKENDS = ("casadi", "c")
 #: sqpmethod's QP solvers that generate C: qrqp (self-contained), daqp and osqp (static libraries)
 QPSOLS = ("qrqp", "daqp", "osqp")
+SCHEMES = ("full", "rti")
 
 #: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
 MAX_RH_NODES = 2000
@@ -307,7 +308,8 @@ class HybridSettings:
     constraints that the vehicle can still stop before the goal and the banks, and ends
     with a minimum-time capture OCP to the goal at rest (apf_ocp/guidance/terminal.py,
     capture.py, docs/time_to_go.md); ``brake_margin``,
-    ``gain`` and ``velocity_weight`` are the "apf" terminal's.
+    ``gain`` and ``velocity_weight`` are the "apf" terminal's.  ``scheme`` "rti" takes one SQP step per
+    warm update, the full solve its fallback (guidance/rti.py; sound formulation, CasADi backend).
     """
     horizon: float = 2.0
     step: float = 0.5
@@ -325,11 +327,13 @@ class HybridSettings:
     qpsol: str = "qrqp"
     backend: str = "casadi"
     terminal: str = "apf"
+    scheme: str = "full"
 
     def __post_init__(self):
         _store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
                backend=choice(self.backend, "hybrid.backend", BACKENDS),
-               terminal=choice(self.terminal, "hybrid.terminal", TERMINALS))
+               terminal=choice(self.terminal, "hybrid.terminal", TERMINALS),
+               scheme=choice(self.scheme, "hybrid.scheme", SCHEMES))
         _store(self,
                horizon=number(self.horizon, "hybrid.horizon", positive=True, hi=1e4),
                step=number(self.step, "hybrid.step", positive=True),
@@ -344,6 +348,9 @@ class HybridSettings:
                velocity_weight=number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True),
                progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
                thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True))
+        if self.scheme == "rti" and (self.formulation, self.backend) != ("sound", "casadi"):
+            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}",
+                                "hybrid.scheme")
         h, d, dt = self.horizon, self.step, self.dt
         if d > h + 1e-12:
             raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")

@@ -1,0 +1,218 @@
+"""The real-time iteration (RTI) of the hybrid's fixed-horizon RH NLP (``hybrid.scheme = "rti"``).
+
+One SQP step per update instead of a full solve (Diehl's real-time iteration): the NLP
+
+    min f(w, p)  s.t.  lbg <= g(w, p) <= ubg,  lbw <= w <= ubw      (MultipleShooting, p = [x, goal, t])
+
+is linearised at the previous plan shifted by the applied step, w_bar (its first state the plan's own
+prediction, not the measurement), with the shifted multipliers lam_bar:
+
+    min_d  1/2 d' H d + grad f(w_bar)' d
+    s.t.   lbg - g(w_bar) <= J(w_bar) d <= ubg - g(w_bar),   lbw - w_bar <= d <= ubw - w_bar
+
+H the Lagrangian's exact Hessian at (w_bar, lam_bar), each stage block shifted by its Gershgorin bound
+to eigenvalues of at least ``HESSIAN_MARGIN`` (:func:`convex_blocks`), so the QP is convex.  The measured
+state x enters only the initial-state rows x_0 - x = 0, whose bounds move by x - x_bar_0: everything
+else, the *preparation* (shift, derivatives, Hessian clipping, QP matrices), does not depend on x
+(checked when built), and the *feedback* is that bound shift and one QP solve.  The new plan is
+w_bar + d, its multipliers the QP's (a full step, no line search).
+
+The QP is HPIPM's stage-structured OCP QP when CasADi has it (rows reordered to HPIPM's
+[gap_0, lincon_0, gap_1, ...] from the constraint Jacobian's pattern), else ``hybrid.qpsol``.
+
+The step is accepted when the new point is finite, its primal violation is at most
+``RTI_PRIMAL_TOL`` and the Lagrangian's gradient at most ``RTI_DUAL_TOL`` (both at the measured state);
+otherwise the update is today's full warm solve of the same NLP (with its strict KKT check).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
+
+#: the accepted RTI step's largest constraint violation.  A linearised step leaves O(|d|^2) on the
+#: quadratic rows, which the next step closes: the thrust norm |a|^2 - a_max^2 [m^2/s^4] (0.1: 5 % over
+#: a_max = 1, which the plant's saturation clips, counted in limited_steps), the sailboat's push disk
+#: (mapped back to sail angle and drag within their bounds), gaps [m, m/s], island and braking rows [m].
+#: Measured: 1e-2 rejected 25 of 27 sailboat steps (median violation 0.03-0.06, the push disk), 1e-1 5 of 28
+RTI_PRIMAL_TOL = 1e-1
+#: the accepted RTI step's |grad L|_inf: one step is not converged (RTI tracks the optimum, a
+#: Newton step further per update); this bounds how far from stationary the applied plan may be
+RTI_DUAL_TOL = 1e-1
+#: the smallest eigenvalue of each stage's Hessian block after the shift: the controls' curvature where
+#: the exact Hessian has none (thrust and push enter the dynamics linearly), so a step stays local.
+#: Measured (sailboat): 1e-4 rejected every step (tangent moves far outside the push disk), 1e-1 slowed
+#: the run by 0.7 s, 3e-2 kept t_f within 0.5 s of the full scheme
+HESSIAN_MARGIN = 3e-2
+
+#: HPIPM's own defaults of the five options CasADi's generated HPIPM C never sets.  CasADi's Python
+#: interface (3.7-3.8) rejects these names ("Unknown option") and takes them from HPIPM's
+#: d_set_default_ocp_qp_ipm_arg instead, so they are recorded here, for a generated QP to set
+HPIPM_UNSET_DEFAULTS = {"dual_gap_max": 1e15, "lam0_min": 1e-9, "t0_min": 1e-9, "t0_init": 2, "update_fact_exit": 1}
+#: the HPIPM options passed: its "robust" mode; a QP of this size converges in 10-20 iterations
+HPIPM_OPTIONS = {"mode": "robust", "iter_max": 50, "warm_start": 0}
+
+
+def rti_qpsol(qpsol: str) -> str:
+    """The RTI's QP solver: HPIPM when this CasADi has it, else ``qpsol`` (``hybrid.qpsol``)."""
+    return "hpipm" if ca.has_conic("hpipm") else qpsol
+
+
+def stage_structure(nlp):
+    """HPIPM's view of a fixed-horizon MultipleShooting NLP from its constraint Jacobian's pattern:
+    (row order, nx per stage, nu per stage, ng per stage).  A row touching stage k and k + 1 is one
+    of stage k's gap rows x_{k+1} - F(x_k, u_k); a row touching stage k only is one of its
+    constraints (the initial state's, the path's, at N the terminal ones)."""
+    if nlp.nz != nlp.nx:
+        raise ValueError("the real-time iteration needs a fixed horizon (no time variable)")
+    N, nw = nlp.N, nlp.nw
+    stage = np.full(nw, -1)
+    for k in range(N + 1):
+        stage[nlp.x_slice(k)] = k
+        if k < N:
+            stage[nlp.u_slice(k)] = k
+    jac = ca.jacobian(nlp.nlp["g"], nlp.nlp["x"]).sparsity()
+    gaps, lincon = [[] for _ in range(N)], [[] for _ in range(N + 1)]
+    rows, cols = np.array(jac.get_triplet()[0]), np.array(jac.get_triplet()[1])
+    for r in range(nlp.ng):
+        touched = stage[cols[rows == r]]
+        lo, hi = int(touched.min()), int(touched.max())
+        if hi == lo:
+            lincon[lo].append(r)
+        elif hi == lo + 1:
+            gaps[lo].append(r)
+        else:
+            raise ValueError(f"constraint row {r} couples stages {lo} and {hi}: not an OCP structure")
+    if any(len(rows_k) != nlp.nx for rows_k in gaps):
+        raise ValueError("each stage needs nx gap rows")
+    order = [r for k in range(N) for r in gaps[k] + lincon[k]] + lincon[N]
+    return order, [nlp.nx] * (N + 1), [nlp.nu] * N + [0], [len(c) for c in lincon]
+
+
+def qp_options(qpsol: str, structure) -> dict:
+    """The conic options: HPIPM gets the stage structure; every solver keeps quiet and does not raise."""
+    _, nx, nu, ng = structure
+    if qpsol == "hpipm":
+        return {"N": len(nx) - 1, "nx": nx, "nu": nu, "ng": ng, "hpipm": dict(HPIPM_OPTIONS), "error_on_fail": False}
+    return {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "daqp": {"error_on_fail": False},
+            "osqp": {"error_on_fail": False, "osqp": {"verbose": False}}}[qpsol]
+
+
+class RealTimeIteration:
+    """The RTI step of ``nlp`` (a fixed-horizon :class:`~apf_ocp.model.transcription.MultipleShooting`
+    with p = [x_start, goal, t]) as two CasADi Functions:
+
+    ``prepare(w_bar, lam_g_bar, t) -> (H, grad_f, A, lba, uba, lbd, ubd)`` the QP at the shifted plan,
+    independent of the measurement (its rows in ``order``), and
+    ``feedback(x, w_bar, lam_w_bar, lam_g_bar, H, grad_f, A, lba, uba, lbd, ubd) -> (w, lam_w, lam_g)``
+    the measured state embedded and one QP solve.
+    """
+
+    def __init__(self, nlp, goal, qpsol: str):
+        self.nlp, self.qpsol = nlp, qpsol
+        nx, nw, ng = nlp.nx, nlp.nw, nlp.ng
+        self.goal = ca.DM(goal)
+        if nlp.np != 2 * nx + 1:
+            raise ValueError("the real-time iteration expects p = [x_start, goal, t]")
+        self.structure = stage_structure(nlp)
+        order = self.structure[0]
+        self.order = order
+        w, p = nlp.nlp["x"], nlp.nlp["p"]
+        lam = type(w).sym("lam_g", ng)
+        g, f = nlp.nlp["g"], nlp.nlp["f"]
+        # the measurement enters the initial-state rows only, as g_i = x_0i - x_i
+        x_start = p[:nx]
+        dep_g = ca.jacobian(g, x_start).sparsity()
+        self.initial_rows = sorted(set(dep_g.get_triplet()[0]))
+        if len(self.initial_rows) != nx or ca.jacobian(f, x_start).nnz() or dep_g.nnz() != nx:
+            raise ValueError("the measured state must enter only the initial-state rows")
+        hess = convex_blocks(ca.hessian(f + ca.dot(lam, g), w)[0], nlp)
+        lin = ca.Function("rti_linearise", [w, p, lam], [g, ca.jacobian(g, w), ca.gradient(f, w), hess])
+        h_sp = hess.sparsity()
+        a_sp = ca.DM(lin.sparsity_out(1), 1.0)[order, :].sparsity()
+        self.qp = ca.conic("rti_qp", qpsol, {"h": h_sp, "a": a_sp}, qp_options(qpsol, self.structure))
+
+        wb, lgb, t = ca.MX.sym("w_bar", nw), ca.MX.sym("lam_g_bar", ng), ca.MX.sym("t")
+        p_bar = ca.vertcat(wb[nlp.x_slice(0)], self.goal, t)  # the plan's own x_0: no measurement
+        gv, jv, gf, hv = lin(wb, p_bar, lgb)
+        H = hv
+        lbg, ubg = ca.DM(nlp.lbg)[order], ca.DM(nlp.ubg)[order]
+        outs = [H, gf, jv[order, :], lbg - gv[order], ubg - gv[order], ca.DM(nlp.lbw) - wb, ca.DM(nlp.ubw) - wb]
+        names = ["H", "grad_f", "A", "lba", "uba", "lbd", "ubd"]
+        self.prepare = ca.Function("rti_prepare", [wb, lgb, t], outs, ["w_bar", "lam_g_bar", "t"], names)
+
+        x, lwb = ca.MX.sym("x", nx), ca.MX.sym("lam_w_bar", nw)
+        data = [ca.MX.sym(n, s) for n, s in zip(names, [self.prepare.sparsity_out(i) for i in range(7)])]
+        position = {r: i for i, r in enumerate(order)}
+        shift = ca.DM.zeros(ng, nx)  # the initial-state rows' bound shift x - x_bar_0, in QP row order
+        for i, r in enumerate(self.initial_rows):
+            shift[position[r], i] = 1.0
+        moved = ca.mtimes(shift, x - wb[nlp.x_slice(0)])
+        sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3] + moved, uba=data[4] + moved,
+                      lbx=data[5], ubx=data[6], x0=ca.DM.zeros(nw), lam_x0=lwb, lam_a0=lgb[order])
+        inverse = list(np.argsort(order))
+        self.feedback = ca.Function("rti_feedback", [x, wb, lwb, lgb] + data,
+                                    [wb + sol["x"], sol["lam_x"], sol["lam_a"][inverse]],
+                                    ["x", "w_bar", "lam_w_bar", "lam_g_bar"] + names, ["w", "lam_w", "lam_g"])
+        # the step and its acceptance test (x, w_bar, lam_w_bar, lam_g_bar, t) -> (w, lam_w, lam_g, accept, viol, dual)
+        w_new, lw_new, lg_new = self.iterate(x, wb, lwb, lgb, t)
+        viol, dual = nlp.kkt_function()(w_new, ca.vertcat(x, self.goal, t), lw_new, lg_new)
+        self.check = ca.Function("rti_check", [x, wb, lwb, lgb, t],
+                                 [w_new, lw_new, lg_new, checked(w_new, viol, dual, RTI_PRIMAL_TOL, RTI_DUAL_TOL),
+                                  viol, dual], ["x", "w_bar", "lam_w_bar", "lam_g_bar", "t"],
+                                 ["w", "lam_w", "lam_g", "accept", "primal_violation", "dual_residual"])
+
+    def iterate(self, x, w_bar, lam_w_bar, lam_g_bar, t):
+        """One RTI step (CasADi symbols or numbers): (w, lam_w, lam_g)."""
+        return self.feedback(x, w_bar, lam_w_bar, lam_g_bar, *self.prepare(w_bar, lam_g_bar, t))
+
+    def update(self, x, t, w_bar, lam_w_bar, lam_g_bar, full_solve):
+        """The RTI step with its fallback, as symbols: a dict of the new ``x`` (plan), ``lam_x``,
+        ``lam_g``, ``ok``, ``viol`` and ``dual`` (KKT check at the measured state).  ``full_solve(x, w, lam_w,
+        lam_g, t)`` is the full warm solve (an nlpsol call's outputs) run instead when the RTI step
+        fails its bounds; its point is checked against the strict bounds of the RH update."""
+        nlp, nx, nw, ng = self.nlp, self.nlp.nx, self.nlp.nw, self.nlp.ng
+        kkt = nlp.kkt_function()
+        w, lw, lg, accept, viol, dual = self.check(x, w_bar, lam_w_bar, lam_g_bar, t)
+        # the two outcomes as Functions of the same inputs, for a switch that runs only one
+        xs, ts = ca.MX.sym("x", nx), ca.MX.sym("t")
+        ws, lws, lgs = ca.MX.sym("w", nw), ca.MX.sym("lw", nw), ca.MX.sym("lg", ng)
+        rs, rlw, rlg, rv, rd = (ca.MX.sym("w_rti", nw), ca.MX.sym("lw_rti", nw), ca.MX.sym("lg_rti", ng),
+                                ca.MX.sym("viol"), ca.MX.sym("dual"))
+        ins = [xs, ts, ws, lws, lgs, rs, rlw, rlg, rv, rd]
+        sol = full_solve(xs, ws, lws, lgs, ts)
+        fv, fd = kkt(sol["x"], ca.vertcat(xs, self.goal, ts), sol["lam_x"], sol["lam_g"])
+        full = ca.Function("rti_fallback", ins, [sol["x"], sol["lam_x"], sol["lam_g"],
+                                                 checked(sol["x"], fv, fd, KKT_PRIMAL_TOL, KKT_DUAL_TOL), fv, fd])
+        keep = ca.Function("rti_accept", ins, [rs, rlw, rlg, ca.MX(1), rv, rd])
+        self.fallback = full
+        outs = ca.Function.conditional("rti_or_full", [full], keep)(accept, x, t, w_bar, lam_w_bar, lam_g_bar,
+                                                                    w, lw, lg, viol, dual)
+        return dict(zip(["x", "lam_x", "lam_g", "ok", "viol", "dual"], outs))
+
+
+def convex_blocks(hess, nlp):
+    """The Lagrangian's Hessian made positive definite stage by stage: each stage's dense block
+    (x_k, u_k) plus s_k I, s_k = max(0, HESSIAN_MARGIN - min_i (H_ii - sum_j!=i |H_ij|)), the
+    Gershgorin bound of its smallest eigenvalue.  The shift is per stage, not the whole matrix's, and
+    only as large as that stage's own indefiniteness (here 1e-5 to 1e-3, against control curvatures of
+    1e-3 to 1e-2).  ``casadi.convexify`` ("eigen-clip") would clip exactly, but CasADi 3.8.2's eigenvalue
+    iteration fails ("Failure in convexification") on some of the sailboat's blocks."""
+    blocks, start = [], 0
+    for k in range(nlp.N + 1):
+        size = nlp.nx + (nlp.nu if k < nlp.N else 0)
+        block = ca.densify(hess[start:start + size, start:start + size])
+        diag = ca.diag(block)
+        rows = diag - (ca.sum2(ca.fabs(block)) - ca.fabs(diag))
+        shift = ca.fmax(0, HESSIAN_MARGIN - ca.mmin(rows))
+        blocks.append(block + shift * ca.DM.eye(size))
+        start += size
+    return ca.diagcat(*blocks)
+
+
+def checked(w, viol, dual, primal_tol, dual_tol):
+    """1 when w and the residuals are finite (NaN compares false) and within the bounds."""
+    finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)
+    return ca.logic_and(finite, ca.logic_and(viol <= primal_tol, dual <= dual_tol))
