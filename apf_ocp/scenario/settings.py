@@ -349,8 +349,7 @@ class HybridSettings:
                progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
                thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True))
         if self.scheme == "rti" and (self.formulation, self.backend) != ("sound", "casadi"):
-            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}",
-                                "hybrid.scheme")
+            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}", "hybrid.scheme")  # noqa: E501
         h, d, dt = self.horizon, self.step, self.dt
         if d > h + 1e-12:
             raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
