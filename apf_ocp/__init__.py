@@ -16,7 +16,8 @@ from .model.model import Model, compile_model
 from .sim.results import Compute, Result
 from .scenario.scenario import Scenario
 from .scenario.scenario_file import load_scenario, scenario_from_dict
-from .scenario.settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
+from .scenario.settings import APFSettings, ContinuousSettings, Mission, OCPSettings, TimeToGoSettings
+from .scenario.hybrid_settings import HybridSettings
 from .world.gridded import GridField, read_grid
 from .zermelo.field import TimeToGo, time_to_go  # the function: apf_ocp.time_to_go(scenario)
 from .world import vehicles, potentials, fields

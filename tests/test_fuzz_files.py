@@ -1,7 +1,7 @@
 """Fuzzing the scenario-file grammar end to end, through the CLI.
 
 Hypothesis writes scenario TOML files over the whole grammar of docs/scenarios.md
-(every table and key of apf_ocp/scenario/scenario_file.py and apf_ocp/scenario/settings.py), about
+(every table and key of apf_ocp/scenario/scenario_file.py, settings.py and hybrid_settings.py), about
 half of them valid and the rest with one to three defects: wrong types, negative,
 zero, huge, infinite and NaN numbers, unknown and misspelled keys, missing
 required keys, keys of another profile / vehicle / obstacle type, bad expression

@@ -24,7 +24,7 @@ import casadi as ca
 
 from ..version import __version__
 from ..errors import ScenarioError
-from ..scenario.settings import QPSOLS
+from ..scenario.hybrid_settings import QPSOLS
 from .toolchain import build, casadi_dir, linked_libraries
 from .exports import METHODS, SOLVERS, export
 from .manifest import CodegenSettings, Manifest, export_hash

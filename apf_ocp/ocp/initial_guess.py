@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ScenarioError
 from ..zermelo.field import cached_time_to_go
 from ..sim.simulate import goal_state, initial_state
-from ..model.transcription import Solution
+from ..model.nlp_solvers import Solution
 
 #: multi-start: final-time factors about the heuristic guess, one per start
 TIME_FACTORS = (1.0, 1.3, 0.8, 1.6, 1.15, 0.9)

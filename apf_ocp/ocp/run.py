@@ -16,7 +16,7 @@ from .problem import CHECK_SUBSTEPS, PROPAGATE_SPLIT, OCPProblem, build_ocp
 from .search import seed_build_s, solve_problem
 from ..sim.results import Result
 from ..sim.simulate import ENDINGS, Law, arrives_too_fast, build_result, goal_state, initial_state, simulate
-from ..model.transcription import Solution
+from ..model.nlp_solvers import Solution
 
 
 def propagate(model: Model, x0, controls, t_f, substeps=CHECK_SUBSTEPS, step=None):

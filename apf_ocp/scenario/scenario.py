@@ -21,7 +21,8 @@ from ..checks import number, string, vector2
 from ..errors import ScenarioError
 from ..world.gridded import grid_fields
 from ..zermelo.field import cached_time_to_go
-from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings
+from .hybrid_settings import HybridSettings
+from .settings import APFSettings, ContinuousSettings, Mission, OCPSettings, TimeToGoSettings
 from ..world.islands import Island, check_outside
 from ..world.vehicles import KinematicSailboat, Sailboat, Vehicle
 

@@ -29,7 +29,8 @@ from .scenario import Scenario
 from .stream_file import (PLANNER_KEYS, PROFILE_KEYS, PROFILES, SANDBAR_KEYS, STREAM_KEYS, WIND_KEYS,  # noqa: F401
                           read_current, read_planner, read_wind, start_of)
 from .toml_table import Table, required, union
-from .settings import APFSettings, ContinuousSettings, HybridSettings, Mission, OCPSettings, TimeToGoSettings, toml_keys
+from .hybrid_settings import HybridSettings
+from .settings import APFSettings, ContinuousSettings, Mission, OCPSettings, TimeToGoSettings, toml_keys
 from ..world.vehicles import VEHICLE_TYPES, Vehicle
 
 

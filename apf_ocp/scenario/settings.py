@@ -1,5 +1,6 @@
 """Settings of a scenario: the mission and each method's tables (``[mission]``,
-``[apf]``, ``[ocp]``, ``[continuous]``, ``[hybrid]``).
+``[apf]``, ``[ocp]``, ``[continuous]``, ``[time_to_go]``; ``[hybrid]`` is in
+:mod:`apf_ocp.scenario.hybrid_settings`).
 
 Each dataclass is the one validator of its fields: ``__post_init__`` checks every
 field and stores the cleaned value (a matrix as a tuple of tuples of floats, a
@@ -26,17 +27,8 @@ SAIL_SOLVES = ("delta_v", "thesis")
 OCP_SOLVERS = ("ipopt", "fatrop", "sqpmethod")
 DISCRETIZATIONS = ("rk4", "thesis")
 INITIAL_GUESSES = ("auto", "line", "apf", "time_to_go")
-#: the RH NLP's cost-to-go (hybrid.terminal)
-TERMINALS = ("apf", "time_to_go")
-FORMULATIONS = ("sound", "thesis")
 #: how a law's Functions run: CasADi's virtual machine, or generated C loaded back (apf_ocp.codegen)
 BACKENDS = ("casadi", "c")
-#: sqpmethod's QP solvers that generate C: qrqp (self-contained), daqp and osqp (static libraries)
-QPSOLS = ("qrqp", "daqp", "osqp")
-SCHEMES = ("full", "rti")
-
-#: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
-MAX_RH_NODES = 2000
 #: the most RK4 steps in the OCP's NLP (ocp.nodes * ocp.substeps): 5000 build in about 10 s
 MAX_OCP_STEPS = 20000
 #: the most OCP intervals (ocp.nodes): at 2000 the sailboat's and the island OCP's NLPs take 27 s each
@@ -49,13 +41,13 @@ def toml_keys(cls) -> tuple:
     return tuple(f.name for f in dataclasses.fields(cls) if f.init)
 
 
-def _store(obj, **cleaned) -> None:
+def store(obj, **cleaned) -> None:
     """Store cleaned values on a frozen dataclass (checked in keyword order)."""
     for name, value in cleaned.items():
         object.__setattr__(obj, name, value)
 
 
-def _knowledge(value, key, *, flags=False):
+def knowledge_setting(value, key, *, flags=False):
     """A knowledge of the current, checked and stored as given: "full"/"none"
     (with ``flags`` also true/false) or a scale factor."""
     (knows if flags else knowledge)(value, key)
@@ -90,7 +82,7 @@ class Mission:
     island_margin: float = 0.25
 
     def __post_init__(self):
-        _store(self,
+        store(self,
                start_velocity=vector2(self.start_velocity, "mission.start_velocity"),
                goal_velocity=vector2(self.goal_velocity, "mission.goal_velocity"),
                t_max=number(self.t_max, "mission.t_max", positive=True),
@@ -147,18 +139,18 @@ class APFSettings:
     island_range: float = 30.0
 
     def __post_init__(self):
-        _store(self, backend=choice(self.backend, "apf.backend", BACKENDS))
-        _store(self,
+        store(self, backend=choice(self.backend, "apf.backend", BACKENDS))
+        store(self,
                attractive=choice(self.attractive, "apf.attractive", ATTRACTIVES),
                Q=matrix2(self.Q, "apf.Q"),
                gain=number(self.gain, "apf.gain", positive=True),
                dt=number(self.dt, "apf.dt", positive=True, hi=100.0),
                saturate=boolean(self.saturate, "apf.saturate"),
                threshold_deg=number(self.threshold_deg, "apf.threshold_deg", nonnegative=True, hi=180.0),
-               current_knowledge=_knowledge(self.current_knowledge, "apf.current_knowledge"),
+               current_knowledge=knowledge_setting(self.current_knowledge, "apf.current_knowledge"),
                gaussian_lambda=number(self.gaussian_lambda, "apf.gaussian_lambda", positive=True))
         sx, sy = vector2(self.gaussian_sigma, "apf.gaussian_sigma")
-        _store(self,
+        store(self,
                gaussian_sigma=(number(sx, "apf.gaussian_sigma[0]", positive=True),
                                number(sy, "apf.gaussian_sigma[1]", positive=True)),
                harmonic_lambda=number(self.harmonic_lambda, "apf.harmonic_lambda", positive=True),
@@ -223,13 +215,13 @@ class OCPSettings:
     transcription: str = "SX"
 
     def __post_init__(self):
-        _store(self, transcription=choice(self.transcription, "ocp.transcription", ("SX", "MX")))
-        _store(self,
+        store(self, transcription=choice(self.transcription, "ocp.transcription", ("SX", "MX")))
+        store(self,
                nodes=integer(self.nodes, "ocp.nodes", lo=2),
                solver=choice(self.solver, "ocp.solver", OCP_SOLVERS),
                discretization=choice(self.discretization, "ocp.discretization", DISCRETIZATIONS),
                substeps=integer(self.substeps, "ocp.substeps", lo=1, hi=100),
-               knows_current=_knowledge(self.knows_current, "ocp.knows_current", flags=True),
+               knows_current=knowledge_setting(self.knows_current, "ocp.knows_current", flags=True),
                starts=integer(self.starts, "ocp.starts", lo=1, hi=64),
                initial_guess=choice(self.initial_guess, "ocp.initial_guess", INITIAL_GUESSES),
                banks=boolean(self.banks, "ocp.banks"),
@@ -273,109 +265,17 @@ class ContinuousSettings:
     backend: str = "casadi"
 
     def __post_init__(self):
-        _store(self, backend=choice(self.backend, "continuous.backend", BACKENDS))
-        _store(self,
+        store(self, backend=choice(self.backend, "continuous.backend", BACKENDS))
+        store(self,
                kd=number(self.kd, "continuous.kd", positive=True),
                Q=matrix2(self.Q, "continuous.Q"),
                dt=number(self.dt, "continuous.dt", positive=True, hi=100.0),
-               current_knowledge=_knowledge(self.current_knowledge, "continuous.current_knowledge"),
+               current_knowledge=knowledge_setting(self.current_knowledge, "continuous.current_knowledge"),
                saturate=boolean(self.saturate, "continuous.saturate"))
 
     @property
     def knowledge_scale(self) -> float:
         return knowledge(self.current_knowledge, "continuous.current_knowledge")
-
-
-@dataclass(frozen=True)
-class HybridSettings:
-    """The RH-APF hybrid (Chapter 4; all keys of ``[hybrid]``).
-
-    Every ``step`` (delta) [s] a receding-horizon NLP over ``horizon`` (h) [s],
-    in intervals of ``dt`` [s], is solved from the measured state and its first
-    ``step`` seconds of control are applied; if it fails, exceeds ``max_iter`` or
-    ``time_budget_s``, the APF's control is applied instead.  ``formulation``:
-    "sound" bounds the thrust (acceleration) on a fixed horizon, with the
-    cost-to-go phi_a + rho/2 |v - v_des|^2 at the horizon's end (v_des: the APF
-    direction at a speed the vehicle can still brake from, ``brake_margin`` of its
-    best deceleration); "thesis" is Listing B.8 (free step length, delta-v per
-    step bounded by ``thesis_dv_max``, terminal constraint at the APF's
-    intermediate goal).  ``current_knowledge`` is the planner's model of the
-    current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
-    sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
-    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.  ``terminal``
-    "time_to_go" (the sound formulation) replaces that cost-to-go by the time still needed
-    after the horizon, from the time-to-go field and the state's velocity, with terminal
-    constraints that the vehicle can still stop before the goal and the banks, and ends
-    with a minimum-time capture OCP to the goal at rest (apf_ocp/guidance/terminal.py,
-    capture.py, docs/time_to_go.md); ``brake_margin``,
-    ``gain`` and ``velocity_weight`` are the "apf" terminal's.  ``scheme`` "rti" takes one SQP step per
-    warm update, the full solve its fallback (guidance/rti.py; sound formulation, CasADi backend).
-    """
-    horizon: float = 2.0
-    step: float = 0.5
-    dt: float = 0.25
-    solver: str = "ipopt"
-    max_iter: int = 100
-    time_budget_s: float = 1.0
-    formulation: str = "sound"
-    current_knowledge: Any = "full"
-    gain: float = 100.0
-    brake_margin: float = 0.85
-    velocity_weight: float = 1.0
-    progress_weight: float = 0.0
-    thesis_dv_max: float = 0.5
-    qpsol: str = "qrqp"
-    backend: str = "casadi"
-    terminal: str = "apf"
-    scheme: str = "full"
-
-    def __post_init__(self):
-        _store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
-               backend=choice(self.backend, "hybrid.backend", BACKENDS),
-               terminal=choice(self.terminal, "hybrid.terminal", TERMINALS),
-               scheme=choice(self.scheme, "hybrid.scheme", SCHEMES))
-        _store(self,
-               horizon=number(self.horizon, "hybrid.horizon", positive=True, hi=1e4),
-               step=number(self.step, "hybrid.step", positive=True),
-               dt=number(self.dt, "hybrid.dt", positive=True),
-               solver=choice(self.solver, "hybrid.solver", OCP_SOLVERS),
-               max_iter=integer(self.max_iter, "hybrid.max_iter", lo=1, hi=100000),
-               time_budget_s=number(self.time_budget_s, "hybrid.time_budget_s", positive=True),
-               formulation=choice(self.formulation, "hybrid.formulation", FORMULATIONS),
-               current_knowledge=_knowledge(self.current_knowledge, "hybrid.current_knowledge"),
-               gain=number(self.gain, "hybrid.gain", positive=True),
-               brake_margin=number(self.brake_margin, "hybrid.brake_margin", positive=True, hi=1.0),
-               velocity_weight=number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True),
-               progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
-               thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True))
-        if self.scheme == "rti" and (self.formulation, self.backend) != ("sound", "casadi"):
-            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}", "hybrid.scheme")  # noqa: E501
-        h, d, dt = self.horizon, self.step, self.dt
-        if d > h + 1e-12:
-            raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
-        if dt > d + 1e-12:
-            raise ScenarioError(f"must not exceed hybrid.step ({d:g} s), got {dt:g}", "hybrid.dt")
-        if h / dt > MAX_RH_NODES:  # before rounding: h / dt may overflow
-            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {h / dt:.6g} RH intervals is more "
-                                f"than the limit of {MAX_RH_NODES}", "hybrid.horizon")
-        if abs(round(h / dt) * dt - h) > 1e-9 or abs(round(d / dt) * dt - d) > 1e-9:
-            raise ScenarioError("hybrid.horizon and hybrid.step must be whole multiples of hybrid.dt", "hybrid.dt")
-        if round(h / dt) > MAX_RH_NODES:  # the RH NLP would take minutes to build and each replan to solve
-            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {round(h / dt)} RH intervals is "
-                                f"more than the limit of {MAX_RH_NODES}; shorten hybrid.horizon or lengthen "
-                                "hybrid.dt", "hybrid.horizon")
-
-    @property
-    def knowledge_scale(self) -> float:
-        return knowledge(self.current_knowledge, "hybrid.current_knowledge")
-
-    @property
-    def nodes(self) -> int:
-        return int(round(self.horizon / self.dt))
-
-    @property
-    def applied(self) -> int:
-        return int(round(self.step / self.dt))
 
 
 @dataclass(frozen=True)
@@ -394,7 +294,7 @@ class TimeToGoSettings:
     max_cells: int = 100_000
 
     def __post_init__(self):
-        _store(self,
+        store(self,
                resolution=number(self.resolution, "time_to_go.resolution", nonnegative=True),
                cells_across=integer(self.cells_across, "time_to_go.cells_across", lo=1, hi=1000),
                max_cells=integer(self.max_cells, "time_to_go.max_cells", lo=16, hi=100_000_000))

@@ -1,0 +1,112 @@
+"""The RH-APF hybrid's settings (``[hybrid]``): :class:`HybridSettings`, the one validator of its
+fields (see :mod:`apf_ocp.scenario.settings` for the others and the shared helpers)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..checks import choice, integer, knowledge, number
+from ..errors import ScenarioError
+from .settings import BACKENDS, OCP_SOLVERS, knowledge_setting, store
+
+#: the RH NLP's cost-to-go (hybrid.terminal)
+TERMINALS = ("apf", "time_to_go")
+FORMULATIONS = ("sound", "thesis")
+#: sqpmethod's QP solvers that generate C: qrqp (self-contained), daqp and osqp (static libraries)
+QPSOLS = ("qrqp", "daqp", "osqp")
+SCHEMES = ("full", "rti")
+
+#: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
+MAX_RH_NODES = 2000
+
+
+@dataclass(frozen=True)
+class HybridSettings:
+    """The RH-APF hybrid (Chapter 4; all keys of ``[hybrid]``).
+
+    Every ``step`` (delta) [s] a receding-horizon NLP over ``horizon`` (h) [s],
+    in intervals of ``dt`` [s], is solved from the measured state and its first
+    ``step`` seconds of control are applied; if it fails, exceeds ``max_iter`` or
+    ``time_budget_s``, the APF's control is applied instead.  ``formulation``:
+    "sound" bounds the thrust (acceleration) on a fixed horizon, with the
+    cost-to-go phi_a + rho/2 |v - v_des|^2 at the horizon's end (v_des: the APF
+    direction at a speed the vehicle can still brake from, ``brake_margin`` of its
+    best deceleration); "thesis" is Listing B.8 (free step length, delta-v per
+    step bounded by ``thesis_dv_max``, terminal constraint at the APF's
+    intermediate goal).  ``current_knowledge`` is the planner's model of the
+    current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
+    sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
+    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.  ``terminal``
+    "time_to_go" (the sound formulation) replaces that cost-to-go by the time still needed
+    after the horizon, from the time-to-go field and the state's velocity, with terminal
+    constraints that the vehicle can still stop before the goal and the banks, and ends
+    with a minimum-time capture OCP to the goal at rest (apf_ocp/guidance/terminal.py,
+    capture.py, docs/time_to_go.md); ``brake_margin``,
+    ``gain`` and ``velocity_weight`` are the "apf" terminal's.  ``scheme`` "rti" takes one SQP step per
+    warm update, the full solve its fallback (guidance/rti.py; sound formulation, CasADi backend).
+    """
+    horizon: float = 2.0
+    step: float = 0.5
+    dt: float = 0.25
+    solver: str = "ipopt"
+    max_iter: int = 100
+    time_budget_s: float = 1.0
+    formulation: str = "sound"
+    current_knowledge: Any = "full"
+    gain: float = 100.0
+    brake_margin: float = 0.85
+    velocity_weight: float = 1.0
+    progress_weight: float = 0.0
+    thesis_dv_max: float = 0.5
+    qpsol: str = "qrqp"
+    backend: str = "casadi"
+    terminal: str = "apf"
+    scheme: str = "full"
+
+    def __post_init__(self):
+        store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
+               backend=choice(self.backend, "hybrid.backend", BACKENDS),
+               terminal=choice(self.terminal, "hybrid.terminal", TERMINALS),
+               scheme=choice(self.scheme, "hybrid.scheme", SCHEMES))
+        store(self,
+               horizon=number(self.horizon, "hybrid.horizon", positive=True, hi=1e4),
+               step=number(self.step, "hybrid.step", positive=True),
+               dt=number(self.dt, "hybrid.dt", positive=True),
+               solver=choice(self.solver, "hybrid.solver", OCP_SOLVERS),
+               max_iter=integer(self.max_iter, "hybrid.max_iter", lo=1, hi=100000),
+               time_budget_s=number(self.time_budget_s, "hybrid.time_budget_s", positive=True),
+               formulation=choice(self.formulation, "hybrid.formulation", FORMULATIONS),
+               current_knowledge=knowledge_setting(self.current_knowledge, "hybrid.current_knowledge"),
+               gain=number(self.gain, "hybrid.gain", positive=True),
+               brake_margin=number(self.brake_margin, "hybrid.brake_margin", positive=True, hi=1.0),
+               velocity_weight=number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True),
+               progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
+               thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True))
+        if self.scheme == "rti" and (self.formulation, self.backend) != ("sound", "casadi"):
+            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}", "hybrid.scheme")  # noqa: E501
+        h, d, dt = self.horizon, self.step, self.dt
+        if d > h + 1e-12:
+            raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
+        if dt > d + 1e-12:
+            raise ScenarioError(f"must not exceed hybrid.step ({d:g} s), got {dt:g}", "hybrid.dt")
+        if h / dt > MAX_RH_NODES:  # before rounding: h / dt may overflow
+            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {h / dt:.6g} RH intervals is more "
+                                f"than the limit of {MAX_RH_NODES}", "hybrid.horizon")
+        if abs(round(h / dt) * dt - h) > 1e-9 or abs(round(d / dt) * dt - d) > 1e-9:
+            raise ScenarioError("hybrid.horizon and hybrid.step must be whole multiples of hybrid.dt", "hybrid.dt")
+        if round(h / dt) > MAX_RH_NODES:  # the RH NLP would take minutes to build and each replan to solve
+            raise ScenarioError(f"hybrid.horizon / hybrid.dt = {h:g} / {dt:g} = {round(h / dt)} RH intervals is "
+                                f"more than the limit of {MAX_RH_NODES}; shorten hybrid.horizon or lengthen "
+                                "hybrid.dt", "hybrid.horizon")
+
+    @property
+    def knowledge_scale(self) -> float:
+        return knowledge(self.current_knowledge, "hybrid.current_knowledge")
+
+    @property
+    def nodes(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def applied(self) -> int:
+        return int(round(self.step / self.dt))
