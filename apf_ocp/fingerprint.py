@@ -41,15 +41,17 @@ def tree(obj):
 
 
 def source_digest() -> str:
-    """sha256 of the package's own source (every ``.py`` under ``apf_ocp/``, in path order): what a
+    """sha256 of the package's own source (every ``.py`` and ``.c`` under ``apf_ocp/``, in path order): what a
     result cached on disk (a C export, a time-to-go field) is keyed on besides its inputs, so any
     change to the code that computed it computes it again."""
     return hashlib.sha256(b"".join(p.read_bytes() for p in source_files())).hexdigest()
 
 
 def source_files() -> list[Path]:
-    """Every ``.py`` file of the package, subpackages included, in path order."""
-    return sorted(Path(__file__).resolve().parent.rglob("*.py"))
+    """Every ``.py`` and ``.c`` file of the package (the compiled time-to-go kernel, the codegen
+    templates), subpackages included, in path order."""
+    package = Path(__file__).resolve().parent
+    return sorted([*package.rglob("*.py"), *package.rglob("*.c")])
 
 
 def digest(payload) -> str:

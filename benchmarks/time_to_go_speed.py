@@ -9,7 +9,9 @@ untimed warm-up), the sweeps, T(A), and its error against the minimum-time OCP a
 N = 200 (the reference; its own discretization error is far below the grid's).
 
 Then the two targets of issue 24 (part 4), each at the default resolution
-(apf_ocp/zermelo/grid.py), medians over ``--repeats`` runs after one untimed warm-up,
+(apf_ocp/zermelo/grid.py), with the sweeps in the compiled kernel and in NumPy
+(``APF_OCP_HJB_KERNEL=numpy``; the kernel's first-use compile timed apart, into an empty
+cache folder), medians over ``--repeats`` runs after one untimed warm-up,
 the grid's build (the current and the obstacle cost on the nodes) timed apart from the HJB
 solve (``info["solve_s"]``):
 
@@ -22,12 +24,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
 import apf_ocp
+from apf_ocp.zermelo import kernel
 from apf_ocp.zermelo.field import time_to_go
 from apf_ocp.world.vehicles import HeadingBoat
 
@@ -61,13 +66,32 @@ def timed(scenario, repeats, resolution=None):
     return ttg, statistics.median(total), statistics.median(solve), statistics.median(build)
 
 
-def targets(repeats):
-    """The issue 24 figures: the Table 3.1 field and Betts at the default resolution (and Betts at h/2)."""
+def compile_seconds():
+    """The kernel's first-use build [s]: compiled into an empty cache folder, then loaded."""
+    previous = os.environ.get("APF_OCP_CACHE")
+    with tempfile.TemporaryDirectory() as folder:
+        os.environ["APF_OCP_CACHE"] = folder
+        try:
+            tic = time.perf_counter()
+            library = kernel.load()
+            seconds = time.perf_counter() - tic
+        finally:
+            if previous is None:
+                del os.environ["APF_OCP_CACHE"]
+            else:
+                os.environ["APF_OCP_CACHE"] = previous
+    return seconds if library is not None else None
+
+
+def targets_on(repeats):
+    """The issue 24 figures on the path ``APF_OCP_HJB_KERNEL`` picks: the Table 3.1 field and Betts at
+    the default resolution (and Betts at h/2)."""
     sail = apf_ocp.load_scenario(SAILBOAT)
-    time_to_go(sail)  # warm-up
+    time_to_go(sail)  # warm-up (and the kernel's build, if not cached)
     ttg, total, solve, build = timed(sail, repeats)
     out = {"table_3_1": {"spacing_m": ttg.resolution, "nodes": int(ttg.values.size), "median_total_s": total,
-                         "median_solve_s": solve, "median_build_s": build, "sweeps": ttg.info["sweeps"]}}
+                         "median_solve_s": solve, "median_build_s": build, "sweeps": ttg.info["sweeps"],
+                         "kernel": ttg.info["kernel"]}}
     betts = betts_scenario()
     h = time_to_go(betts).resolution  # warm-up, and the default spacing
     for name, res, n in (("betts", None, repeats), ("betts_half", 0.5 * h, 1)):
@@ -75,14 +99,34 @@ def targets(repeats):
         T = ttg(*BETTS_START)
         out[name] = {"spacing_m": ttg.resolution, "nodes": int(ttg.values.size), "median_total_s": total,
                      "median_solve_s": solve, "median_build_s": build, "sweeps": ttg.info["sweeps"],
-                     "T_s": T, "relative_error": (T - BETTS_T) / BETTS_T}
-    print("| case | spacing [m] | nodes | median solve [s] | median build [s] | sweeps | T [s] | error |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, r in out.items():
-        err = f"{100 * r['relative_error']:+.4f}%" if "T_s" in r else ""
-        T = f"{r['T_s']:.5f}" if "T_s" in r else ""
-        print(f"| {name} | {r['spacing_m']:.4g} | {r['nodes']} | {r['median_solve_s']:.2f} | {r['median_build_s']:.3f} | "
-              f"{r['sweeps']} | {T} | {err} |")
+                     "kernel": ttg.info["kernel"], "T_s": T, "relative_error": (T - BETTS_T) / BETTS_T}
+    return out
+
+
+def targets(repeats):
+    """The issue 24 figures, compiled kernel and NumPy sweeps (``APF_OCP_HJB_KERNEL``), and the
+    kernel's first-use compile time."""
+    previous = os.environ.get(kernel.ENV)
+    out = {"compile_s": compile_seconds()}
+    try:
+        for path in ("auto", "numpy"):
+            os.environ[kernel.ENV] = path
+            out["compiled" if path == "auto" else "numpy"] = targets_on(repeats)
+    finally:
+        if previous is None:
+            os.environ.pop(kernel.ENV, None)
+        else:
+            os.environ[kernel.ENV] = previous
+    compile_s = "no compiler" if out["compile_s"] is None else f"{out['compile_s']:.2f} s"
+    print(f"first-use compile of the kernel (cc {' '.join(kernel.FLAGS)}): {compile_s}")
+    print("| case | sweeps in | spacing [m] | nodes | median solve [s] | median build [s] | sweeps | T [s] | error |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for path in ("compiled", "numpy"):
+        for name, r in out[path].items():
+            err = f"{100 * r['relative_error']:+.4f}%" if "T_s" in r else ""
+            T = f"{r['T_s']:.5f}" if "T_s" in r else ""
+            print(f"| {name} | {r['kernel']} | {r['spacing_m']:.4g} | {r['nodes']} | {r['median_solve_s']:.3f} | "
+                  f"{r['median_build_s']:.3f} | {r['sweeps']} | {T} | {err} |")
     return out
 
 

@@ -303,9 +303,9 @@ def test_caches_on_disk_are_keyed_on_every_module_of_the_package(monkeypatch):
     from apf_ocp.codegen.manifest import CodegenSettings
     from apf_ocp.zermelo import field
     walked = {os.path.relpath(os.path.join(root, f), PACKAGE).replace(os.sep, "/")
-              for root, _, names in os.walk(PACKAGE) for f in names if f.endswith(".py")}
+              for root, _, names in os.walk(PACKAGE) for f in names if f.endswith((".py", ".c"))}
     assert {p.relative_to(PACKAGE).as_posix() for p in fingerprint.source_files()} == walked
-    assert {"world/vehicles.py", "zermelo/field.py", "guidance/apf.py", "api.py"} <= walked
+    assert {"world/vehicles.py", "zermelo/field.py", "zermelo/sweeps.c", "guidance/apf.py", "api.py"} <= walked
     sc = apf_ocp.load_scenario(PACKAGE.parent / "problems" / "thesis" / "motorboat.toml")
     keys = []
     for code in ("one source", "another source"):

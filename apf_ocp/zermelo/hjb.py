@@ -6,15 +6,35 @@ for a boat of speed V through the water in a steady current U (T [s] is the time
 reach the goal).  The scheme is semi-Lagrangian (discrete dynamic programming): at each
 grid node x_i,
 
-    T_i = min over headings a of [ tau + T(x_i + tau (U_i + V a)) ],
+    T_i = min over headings a of [ cost_i tau + T(x_i + tau (U_i + V(a) a)) ],
 
-with T between nodes by bilinear interpolation.  The minimum is taken over 48 headings
-and refined by the vertex of the parabola through the best one and its neighbours.
-Each tau takes the foot point to the next grid line across the sweep, capped at four
-cells of travel.  The system is solved by Gauss-Seidel sweeps, row by row and column by
-column in the four orderings; each line is vectorized in NumPy, and a line is skipped
-while neither it nor its neighbours changed.  The foot stencils do not depend on T, so
-they are computed once.  The scheme is monotone and consistent, so it converges to the
+with T between nodes by bilinear interpolation (a foot off the grid or a blend past
+UNREACHABLE counts UNREACHABLE).  Exactly what is computed:
+
+- The feet (:func:`_feet`, once, T-independent): for each sweep axis, node and each of the
+  HEADINGS = 48 headings a_k = 2 pi k / 48, with V(a_k) from ``grid.speed_of``, the step
+  tau = min(spacing across / |ground velocity across|, MAX_CELLS min(hx, hy) / |ground
+  velocity|) (|g| = sqrt(gx^2 + gy^2)), which takes the foot to the next grid line across
+  the sweep, capped at four cells of travel; the foot's bilinear corner and weights; tau
+  times the running cost (UNREACHABLE for a foot off the grid or a ground speed <= 1e-9 m/s).
+- A node's update: the minimum m of the 48 values, the first best k, the vertex of the
+  parabola through k - 1, k, k + 1 (shift clipped to one heading step; none unless the
+  curvature exceeds 1e-15) as the refined heading a*, whose foot is recomputed with the
+  speed V(a*) interpolated linearly in a table of SPEED_TABLE = 4096 + 1 speeds at
+  2 pi j / 4096 (exact for a constant speed); the new T_i = min(T_i, m, value at a*).
+  Fixed nodes (the goal's seed, islands) keep their value.
+- Gauss-Seidel sweeps: rows up, rows down, columns up, columns down; a line takes its new
+  values from the T before it (Jacobi along the line) and is written when a node moved by
+  more than tol (1 + min(T, UNREACHABLE / 2)); a line is skipped while neither it nor its
+  neighbours moved since its last update.  The sweeps stop when no node became reachable in
+  the sweep (T below the cutoff, 20 box diagonals at the slowest speed) and no reachable T
+  changed by more than tol (1 + max T), or after ``max_sweeps``.
+
+The sweeps run in the compiled kernel (``sweeps.c``, built by :mod:`.kernel`: the feet,
+the same operations in the same order, no fused multiply-add), or, without a C compiler or
+with ``APF_OCP_HJB_KERNEL=numpy``, in NumPy (:func:`_numpy_sweeps`, one vectorized update
+per line, 6-9x slower).  The two agree to the last bits of sin and cos (NumPy's and the
+C library's), tested to 1e-9.  The scheme is monotone and consistent, so it converges to the
 viscosity solution, with first-order error in the grid spacing (measured in
 tests/test_time_to_go.py and docs/time_to_go.md).  Nodes within two cells of the goal
 start from the exact time in their own (locally uniform) current.
@@ -26,12 +46,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import kernel
+
 #: headings tried per node (the best is then refined by a parabola through it and its neighbours)
 HEADINGS = 48
 #: the most cells a foot point may travel (a characteristic almost along the sweep's lines)
 MAX_CELLS = 4.0
 #: a value this large is "unreachable" (kept finite so interpolation stays finite)
 UNREACHABLE = 1e9
+#: intervals of the speed table the refined heading's speed is interpolated in (:func:`speed_table`)
+SPEED_TABLE = 4096
 
 
 @dataclass
@@ -80,8 +104,27 @@ def interpolate(T, x0, y0, hx, hy, px, py):
     return np.where(inside, value, UNREACHABLE)
 
 
-def _candidates(T, grid, rows, cols, theta, axis):
-    """tau + T(foot) for heading angles ``theta`` (k, n) at the nodes (rows, cols).
+def speed_table(grid) -> np.ndarray:
+    """The boat's speed [m/s] at the SPEED_TABLE + 1 headings 2 pi j / SPEED_TABLE, j = 0..SPEED_TABLE
+    (the last is the first again, up to the speed function's rounding): the refinement's speeds."""
+    theta = np.linspace(0.0, 2 * math.pi, SPEED_TABLE + 1)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(grid.speed_of(theta), float), theta.shape))
+
+
+def tabulated_speed(table, theta):
+    """The speed [m/s] at headings ``theta`` [rad] in [-2 pi, 4 pi), linear between the entries of
+    :func:`speed_table` (the compiled kernel's rule, operation for operation)."""
+    n = table.size - 1
+    position = np.asarray(theta, float) * (n / (2 * math.pi))
+    position = np.where(position < 0, position + n, np.where(position >= n, position - n, position))
+    i = np.clip(np.floor(position).astype(np.int64), 0, n - 1)
+    w = position - i
+    return table[i] + w * (table[i + 1] - table[i])
+
+
+def _candidates(T, grid, table, rows, cols, theta, axis):
+    """cost tau + T(foot) for heading angles ``theta`` (n,) at the nodes (rows, cols), the speed
+    from ``table`` (:func:`tabulated_speed`).
 
     tau takes the foot point to the next grid line across ``axis`` (0: rows, the foot on
     the row above or below; 1: columns), so that in a sweep along that axis the foot lies
@@ -89,66 +132,67 @@ def _candidates(T, grid, rows, cols, theta, axis):
     capped at MAX_CELLS cells of travel (a path almost along the line)."""
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     U, Vc = grid.u[rows, cols], grid.v[rows, cols]
-    speed = grid.speed_of(theta)
+    speed = tabulated_speed(table, theta)
     gx = U + speed * np.cos(theta)
     gy = Vc + speed * np.sin(theta)
-    g = np.hypot(gx, gy)
+    g = np.sqrt(gx * gx + gy * gy)
     across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
     with np.errstate(divide="ignore", invalid="ignore"):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
         tau = np.where(g > 1e-9, tau, UNREACHABLE)
     px, py = grid.x[cols] + tau * gx, grid.y[rows] + tau * gy
-    return tau * grid.running_cost()[rows, cols] + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
+    return tau * grid.cost[rows, cols] + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
 
 
 def _feet(grid, axis):
     """For every node and each of the HEADINGS headings, what does not depend on T: the
-    time tau to the foot point and its bilinear stencil (flat corner index, weights), so a
-    sweep only gathers and weighs T.  Arrays of shape (HEADINGS, ny, nx)."""
+    cost of the step to the foot point (tau times the running cost) and the foot's bilinear
+    stencil (flat corner index, weights), so a sweep only gathers and weighs T.  Arrays of
+    shape (ny, nx, HEADINGS), the kernel's layout (``apf_zermelo_feet`` in sweeps.c computes
+    the same)."""
     ny, nx = grid.u.shape
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
-    theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)[:, None, None]
+    theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)
     speed = grid.speed_of(theta)
-    gx = grid.u[None] + speed * np.cos(theta)
-    gy = grid.v[None] + speed * np.sin(theta)
-    g = np.hypot(gx, gy)
+    gx = grid.u[..., None] + speed * np.cos(theta)
+    gy = grid.v[..., None] + speed * np.sin(theta)
+    g = np.sqrt(gx * gx + gy * gy)
     across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
     with np.errstate(divide="ignore", invalid="ignore"):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
-    X, Y = np.meshgrid(grid.x, grid.y)
-    fx = (X[None] + tau * gx - grid.x[0]) / hx
-    fy = (Y[None] + tau * gy - grid.y[0]) / hy
+        fx = (grid.x[None, :, None] + tau * gx - grid.x[0]) / hx
+        fy = (grid.y[:, None, None] + tau * gy - grid.y[0]) / hy
     valid = (g > 1e-9) & np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
     fx, fy = np.where(valid, fx, 0.0), np.where(valid, fy, 0.0)  # a heading at rest over ground: no NaN stencil
     i = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
     j = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
     sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
-    tau = np.where(valid, tau * grid.running_cost()[None], UNREACHABLE)  # the cost of the step
+    tau = np.where(valid, tau * grid.cost[..., None], UNREACHABLE)  # the cost of the step
     return {"tau": tau, "corner": j * nx + i, "sx": sx, "sy": sy, "nx": nx}
 
 
 def _gather(Tf, feet, sel):
-    """tau + T(foot) for the HEADINGS headings at the nodes ``sel`` (an index into (ny, nx))."""
+    """cost tau + T(foot) for the HEADINGS headings at the nodes ``sel`` (an index into (ny, nx)): (n, HEADINGS)."""
     c, sx, sy = feet["corner"][sel], feet["sx"][sel], feet["sy"][sel]
     nx = feet["nx"]
     value = _blend(Tf[c], Tf[c + 1], Tf[c + nx], Tf[c + nx + 1], sx, sy)
     return feet["tau"][sel] + value
 
 
-def _update(T, grid, feet, sel, rows, cols, axis, fixed):
+def _update(T, grid, table, feet, sel, rows, cols, axis, fixed):
     """New values at the nodes (rows, cols): the minimum over the headings, refined by the
     vertex of the parabola through the best one and its neighbours."""
     values = _gather(T.reshape(-1), feet, sel)
-    n = values.shape[1]
-    k = np.argmin(values, axis=0)
+    n = values.shape[0]
+    k = np.argmin(values, axis=1)
     idx = np.arange(n)
-    f0, f1, f2 = values[(k - 1) % HEADINGS, idx], values[k, idx], values[(k + 1) % HEADINGS, idx]
+    f0, f1, f2 = values[idx, (k - 1) % HEADINGS], values[idx, k], values[idx, (k + 1) % HEADINGS]
     curvature = f0 - 2 * f1 + f2
     step = 2 * math.pi / HEADINGS
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(curvature > 1e-15, 0.5 * (f0 - f2) / curvature, 0.0)
     refined = k * step + np.clip(shift, -1.0, 1.0) * step
-    best = np.minimum(f1, _candidates(T, grid, rows, cols, refined[None, :], axis)[0])
+    best = np.minimum(f1, _candidates(T, grid, table, rows, cols, refined, axis))
     new = np.minimum(T[rows, cols], best)
     return np.where(fixed[rows, cols], T[rows, cols], new)
 
@@ -171,29 +215,11 @@ def _uniform_time(grid, X, Y):
     return np.where(ok, root, UNREACHABLE)
 
 
-def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
-    """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change"}: see the module docstring."""
-    grid = replace(grid, cost=grid.running_cost())  # one array, not one per line update
-    x, y = np.asarray(grid.x, float), np.asarray(grid.y, float)
-    X, Y = np.meshgrid(x, y)
-    h = min(x[1] - x[0], y[1] - y[0])
-    T = np.full(X.shape, UNREACHABLE)
-    # seed: nodes within two cells of the goal take the exact uniform-current time in their own current
-    d = np.hypot(X - grid.goal[0], Y - grid.goal[1])
-    near = d <= 2.0 * h
-    if not near.any():
-        raise ValueError("the goal is not on the grid")
-    exact = _uniform_time(grid, X, Y)
-    T[near] = np.where(exact < UNREACHABLE / 2, exact * grid.running_cost(), UNREACHABLE)[near]
-    fixed = near & (T < UNREACHABLE / 2)  # a seed that cannot reach the goal straight may still reach it round
-    blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
-    fixed |= blocked
-    T[blocked] = UNREACHABLE
-    ny, nx = X.shape
-    # a time above this is a blend with the UNREACHABLE placeholder, not a time: a path 20 box
-    # diagonals long at the boat's slowest speed
-    speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
-    cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(float(np.min(speeds)), 1e-3 * float(np.max(speeds)))
+def _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps):
+    """The Gauss-Seidel sweeps of the module docstring on T (ny, nx) in place, in NumPy (one
+    vectorized update per line): (sweeps, the last sweep's change [s])."""
+    ny, nx = T.shape
+    table = speed_table(grid)
     change, sweeps = math.inf, 0
     orders = [("row", range(ny)), ("row", range(ny - 1, -1, -1)), ("col", range(nx)), ("col", range(nx - 1, -1, -1))]
     feet = {"row": _feet(grid, 0), "col": _feet(grid, 1)}
@@ -212,11 +238,11 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
                 clock += 1
                 updated[kind][k] = clock
                 if kind == "row":
-                    rows, cols, axis, sel = np.full(nx, k), np.arange(nx), 0, (slice(None), k, slice(None))
+                    rows, cols, axis, sel = np.full(nx, k), np.arange(nx), 0, (k, slice(None))
                 else:
-                    rows, cols, axis, sel = np.arange(ny), np.full(ny, k), 1, (slice(None), slice(None), k)
+                    rows, cols, axis, sel = np.arange(ny), np.full(ny, k), 1, (slice(None), k)
                 old = T[rows, cols]
-                new = _update(T, grid, feet[kind], sel, rows, cols, axis, fixed)
+                new = _update(T, grid, table, feet[kind], sel, rows, cols, axis, fixed)
                 moved = np.abs(new - old) > tol * (1.0 + np.minimum(old, UNREACHABLE / 2))
                 if moved.any():
                     T[rows, cols] = new
@@ -230,6 +256,48 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
             change = float(np.max(np.abs(T[reach] - before[reach]))) if reach.any() else 0.0
         if change <= tol * (1.0 + float(np.max(T[reach], initial=0.0))):
             break
+    return sweeps, change
+
+
+def _compiled_sweeps(library, T, grid, fixed, tol, cutoff, max_sweeps):
+    """:func:`_numpy_sweeps` in the compiled kernel (its feet computed there too)."""
+    theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)
+    speed = grid.speed_of(theta)
+    hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
+    return kernel.sweeps(library, T, grid.x, grid.y, grid.u, grid.v, grid.cost, fixed, speed * np.cos(theta),
+                         speed * np.sin(theta), speed_table(grid), hx, hy, MAX_CELLS * min(hx, hy),
+                         2 * math.pi / HEADINGS, tol, cutoff, max_sweeps)
+
+
+def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
+    """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change", "converged", "kernel"
+    ("compiled" or "numpy")}: see the module docstring."""
+    grid = replace(grid, x=np.asarray(grid.x, float), y=np.asarray(grid.y, float), u=np.asarray(grid.u, float),
+                   v=np.asarray(grid.v, float), cost=grid.running_cost())  # one array, not one per line update
+    x, y = grid.x, grid.y
+    X, Y = np.meshgrid(x, y)
+    h = min(x[1] - x[0], y[1] - y[0])
+    T = np.full(X.shape, UNREACHABLE)
+    # seed: nodes within two cells of the goal take the exact uniform-current time in their own current
+    d = np.hypot(X - grid.goal[0], Y - grid.goal[1])
+    near = d <= 2.0 * h
+    if not near.any():
+        raise ValueError("the goal is not on the grid")
+    exact = _uniform_time(grid, X, Y)
+    T[near] = np.where(exact < UNREACHABLE / 2, exact * grid.cost, UNREACHABLE)[near]
+    fixed = near & (T < UNREACHABLE / 2)  # a seed that cannot reach the goal straight may still reach it round
+    blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
+    fixed |= blocked
+    T[blocked] = UNREACHABLE
+    # a time above this is a blend with the UNREACHABLE placeholder, not a time: a path 20 box
+    # diagonals long at the boat's slowest speed
+    speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
+    cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(float(np.min(speeds)), 1e-3 * float(np.max(speeds)))
+    library = kernel.load()
+    if library is not None:
+        sweeps, change = _compiled_sweeps(library, T, grid, fixed, tol, cutoff, max_sweeps)
+    else:
+        sweeps, change = _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps)
     T = np.where(T < cutoff, T, UNREACHABLE)
     return T, {"sweeps": sweeps, "change": change, "converged": change <= tol * (1.0 + float(
-        np.max(T[T < cutoff], initial=0.0)))}
+        np.max(T[T < cutoff], initial=0.0))), "kernel": "numpy" if library is None else "compiled"}
