@@ -122,10 +122,13 @@ def test_the_feet_computed_in_c_are_numpys(cached):
     speed = grid.speed_of(theta)
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     library = kernel.load()
+    table = hjb.speed_table(grid)
+    cone = hjb.factored_cone(grid, table)
+    assert cone["on"]  # the anisotropic boat's slowest speed beats the current at the goal: T0 factored out
     for axis in (0, 1):
-        ours = hjb._feet(grid, axis)
+        ours = hjb._feet(grid, axis, cone)
         theirs = kernel.feet(library, axis, grid.x, grid.y, grid.u, grid.v, grid.cost, speed * np.cos(theta),
-                             speed * np.sin(theta), hx, hy, hjb.MAX_CELLS * min(hx, hy))
+                             speed * np.sin(theta), table, cone, hx, hy, hjb.MAX_CELLS * min(hx, hy))
         for key in ("tau", "corner", "sx", "sy"):
             mine = theirs[key] if axis == 0 else theirs[key].transpose(1, 0, 2)  # columns: line by line
             np.testing.assert_allclose(mine, ours[key], rtol=1e-12, atol=1e-12, err_msg=key)
@@ -192,3 +195,20 @@ def test_a_bad_kernel_choice_names_the_variable(monkeypatch):
     monkeypatch.setenv("APF_OCP_HJB_KERNEL", "fortran")
     with pytest.raises(ScenarioError, match="APF_OCP_HJB_KERNEL"):
         solve_zermelo(uniform_grid())
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["uniform", "cost", "anisotropic", "shear"])
+def test_the_factored_first_order_solve_is_the_same_in_both_paths(name, cached, monkeypatch):
+    """The cone's correction (hjb.factored_cone) in the feet and at the refined heading: C and NumPy
+    agree on the first-order solve alone too (the extrapolated one above adds the coarse solve)."""
+    grid = GRIDS[name]()
+    monkeypatch.setenv("APF_OCP_HJB_KERNEL", "numpy")
+    T_n, info_n = solve_zermelo(grid, extrapolate=False)
+    monkeypatch.delenv("APF_OCP_HJB_KERNEL")
+    T_c, info_c = solve_zermelo(grid, extrapolate=False)
+    assert info_c["kernel"] == "compiled" and info_n["kernel"] == "numpy"
+    assert info_n["cone"] == info_c["cone"] == (name != "shear")  # the shear beats the boat at the goal
+    reach = T_n < UNREACHABLE / 2
+    assert np.array_equal(reach, T_c < UNREACHABLE / 2) and reach.mean() > 0.5
+    assert np.max(np.abs(T_c[reach] - T_n[reach]) / T_n[reach].clip(1e-3)) <= 1e-9

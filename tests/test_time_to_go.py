@@ -33,16 +33,17 @@ def table_3_1_boat(start=(80.0, 0.0)):
     return sc.replace(vehicle=HeadingBoat(speed=15.0), wind=None, start=start)
 
 
-def test_uniform_current_matches_the_closed_form_and_converges():
+def test_uniform_current_matches_the_closed_form():
+    """In a uniform current T is the goal's cone, which the solver factors out exactly: what is
+    left is the heading discretization and the spline (the first-order solver was 0.033 s off at
+    0.25 m; tests/test_hjb_order.py checks the order on a shear)."""
     c, goal = (0.3, 0.1), (10.0, 10.0)
     sc = boat(apf_ocp.Uniform(*c), (0.0, 0.0), goal)
     starts = [(0.0, 0.0), (-3.0, 6.0), (14.0, 2.0), (5.0, 14.0), (8.0, -4.0)]
-    errors = {}
     for h in (0.5, 0.25):
         ttg = time_to_go(sc, resolution=h)
-        errors[h] = max(abs(ttg(*s) - uniform_reference(np.array(c), np.subtract(goal, s))[0]) for s in starts)
-    assert errors[0.25] <= 0.04          # measured 0.033 s (0.3% of the 11 s crossing)
-    assert errors[0.25] < 0.8 * errors[0.5]
+        error = max(abs(ttg(*s) - uniform_reference(np.array(c), np.subtract(goal, s))[0]) for s in starts)
+        assert error <= 2e-3, (h, error)  # measured 2-3e-4 s on an 11 s crossing
 
 
 @pytest.mark.parametrize("profile", ["shear", "parabolic"])

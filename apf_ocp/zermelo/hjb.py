@@ -9,14 +9,26 @@ grid node x_i,
     T_i = min over headings a of [ cost_i tau + T(x_i + tau (U_i + V(a) a)) ],
 
 with T between nodes by bilinear interpolation (a foot off the grid or a blend past
-UNREACHABLE counts UNREACHABLE).  Exactly what is computed:
+UNREACHABLE counts UNREACHABLE) after factoring out the goal's cone: T ~ |r - g| near the goal
+is not smooth there, and its bilinear error spoils the order, so every foot value is
+
+    T(foot) = T0(foot) + bilinear(T - T0)(foot) = bilinear(T)(foot) + [T0(foot) - bilinear(T0)(foot)],
+
+T0 (:func:`cone_time`) the exact time to the goal in a uniform current equal to the current at
+the goal (bilinear there), at the speed V(heading to the goal).  The bracket does not depend on
+T: it is added to the 48 feet's stored step costs and computed at the refined heading's foot
+(0 for a foot off the grid).  The identity holds for any T, so with a running cost (T is then not
+a time) and with islands the scheme stays the same dynamic programming, only the interpolated part
+(T - T0) changes.  With a current at the goal as fast as the boat's slowest speed T0 is undefined
+upstream: then T0 = 0, no correction (``info["cone"]`` False).  Exactly what is computed:
 
 - The feet (:func:`_feet`, once, T-independent): for each sweep axis, node and each of the
   HEADINGS = 48 headings a_k = 2 pi k / 48, with V(a_k) from ``grid.speed_of``, the step
   tau = min(spacing across / |ground velocity across|, MAX_CELLS min(hx, hy) / |ground
   velocity|) (|g| = sqrt(gx^2 + gy^2)), which takes the foot to the next grid line across
   the sweep, capped at four cells of travel; the foot's bilinear corner and weights; tau
-  times the running cost (UNREACHABLE for a foot off the grid or a ground speed <= 1e-9 m/s).
+  times the running cost plus the cone's bracket (UNREACHABLE for a foot off the grid or a
+  ground speed <= 1e-9 m/s).
 - A node's update: the minimum m of the 48 values, the first best k, the vertex of the
   parabola through k - 1, k, k + 1 (shift clipped to one heading step; none unless the
   curvature exceeds 1e-15) as the refined heading a*, whose foot is recomputed with the
@@ -34,10 +46,13 @@ The sweeps run in the compiled kernel (``sweeps.c``, built by :mod:`.kernel`: th
 the same operations in the same order, no fused multiply-add), or, without a C compiler or
 with ``APF_OCP_HJB_KERNEL=numpy``, in NumPy (:func:`_numpy_sweeps`, one vectorized update
 per line, 6-9x slower).  The two agree to the last bits of sin and cos (NumPy's and the
-C library's), tested to 1e-9.  The scheme is monotone and consistent, so it converges to the
-viscosity solution, with first-order error in the grid spacing (measured in
-tests/test_time_to_go.py and docs/time_to_go.md).  Nodes within two cells of the goal
-start from the exact time in their own (locally uniform) current.
+C library's, and atan2 in T0), tested to 1e-9.  The scheme is monotone and consistent, so it
+converges to the viscosity solution, with first-order error in the grid spacing
+(:func:`solve_first_order`; the cone factored out, a clean c h: Betts's error halves with h).
+Nodes within two cells of the goal start from the exact time in their own (locally uniform)
+current.  :func:`solve_zermelo` by default also solves on every other node and
+Richardson-extrapolates (:mod:`.extrapolate`): second order where T is smooth
+(tests/test_hjb_order.py, docs/time_to_go.md).
 """
 from __future__ import annotations
 
@@ -47,6 +62,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kernel
+from .extrapolate import coarse_grid, richardson
 
 #: headings tried per node (the best is then refined by a parabola through it and its neighbours)
 HEADINGS = 48
@@ -122,9 +138,43 @@ def tabulated_speed(table, theta):
     return table[i] + w * (table[i + 1] - table[i])
 
 
-def _candidates(T, grid, table, rows, cols, theta, axis):
+def factored_cone(grid, table) -> dict:
+    """What factors the goal's cone out of T (module docstring): {"on", "goal" (gx, gy) [m],
+    "current" (cu, cv) [m/s], the current bilinearly interpolated at the goal, "nodes" T0 at
+    the nodes (ny, nx) [s]}.  "on" is False (T0 = 0, no correction) when the current at the
+    goal is as fast as the boat's slowest speed in ``table`` (a = V^2 - |c|^2 <= 1e-12 m^2/s^2
+    for some heading: T0 undefined upstream)."""
+    x0, y0, hx, hy = grid.x[0], grid.y[0], grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
+    gx, gy = float(grid.goal[0]), float(grid.goal[1])
+    cu, cv = (float(interpolate(c, x0, y0, hx, hy, np.array([gx]), np.array([gy]))[0]) for c in (grid.u, grid.v))
+    cone = {"on": float(np.min(table)) ** 2 - (cu * cu + cv * cv) > 1e-12, "goal": (gx, gy), "current": (cu, cv)}
+    X, Y = np.meshgrid(grid.x, grid.y)
+    cone["nodes"] = np.ascontiguousarray(cone_time(cone, table, X, Y))
+    return cone
+
+
+def cone_time(cone, table, px, py):
+    """T0 [s] at the points (px, py) [m]: the least root of |d - c T| = V T, the goal d away in
+    the goal's current c (``cone``), V the speed (``table``, :func:`tabulated_speed`) at the
+    heading from the point to the goal, as :func:`_uniform_time` but c fixed; 0 when the cone is
+    off.  (-b + sqrt(b^2 + a d^2)) / a for b <= 0, d^2 / (b + sqrt(...)) for b > 0 (no cancellation;
+    the kernel's ``cone_time``, operation for operation)."""
+    px, py = np.asarray(px, float), np.asarray(py, float)
+    if not cone["on"]:
+        return np.zeros(np.broadcast(px, py).shape)
+    (gx, gy), (cu, cv) = cone["goal"], cone["current"]
+    dx, dy = gx - px, gy - py
+    V = tabulated_speed(table, np.arctan2(dy, dx))
+    a = V * V - (cu * cu + cv * cv)
+    b, d2 = dx * cu + dy * cv, dx * dx + dy * dy
+    root = np.sqrt(b * b + a * d2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(b > 0, d2 / (b + root), (root - b) / a)
+
+
+def _candidates(T, grid, table, cone, rows, cols, theta, axis):
     """cost tau + T(foot) for heading angles ``theta`` (n,) at the nodes (rows, cols), the speed
-    from ``table`` (:func:`tabulated_speed`).
+    from ``table`` (:func:`tabulated_speed`), T(foot) factored by ``cone`` (:func:`factored_cone`).
 
     tau takes the foot point to the next grid line across ``axis`` (0: rows, the foot on
     the row above or below; 1: columns), so that in a sweep along that axis the foot lies
@@ -141,13 +191,19 @@ def _candidates(T, grid, table, rows, cols, theta, axis):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
         tau = np.where(g > 1e-9, tau, UNREACHABLE)
     px, py = grid.x[cols] + tau * gx, grid.y[rows] + tau * gy
-    return tau * grid.cost[rows, cols] + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
+    ny, nx = T.shape
+    fx, fy = (px - grid.x[0]) / hx, (py - grid.y[0]) / hy
+    inside = np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
+    correction = np.where(inside, cone_time(cone, table, px, py)
+                          - interpolate(cone["nodes"], grid.x[0], grid.y[0], hx, hy, px, py), 0.0)
+    return (tau * grid.cost[rows, cols] + correction) + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
 
 
-def _feet(grid, axis):
+def _feet(grid, axis, cone):
     """For every node and each of the HEADINGS headings, what does not depend on T: the
-    cost of the step to the foot point (tau times the running cost) and the foot's bilinear
-    stencil (flat corner index, weights), so a sweep only gathers and weighs T.  Arrays of
+    cost of the step to the foot point (tau times the running cost) plus the cone's correction
+    T0(foot) - bilinear T0 (``cone``, :func:`factored_cone`), and the foot's bilinear stencil
+    (flat corner index, weights), so a sweep only gathers and weighs T.  Arrays of
     shape (ny, nx, HEADINGS), the kernel's layout (``apf_zermelo_feet`` in sweeps.c computes
     the same)."""
     ny, nx = grid.u.shape
@@ -160,14 +216,19 @@ def _feet(grid, axis):
     across, spacing = (np.abs(gy), hy) if axis == 0 else (np.abs(gx), hx)
     with np.errstate(divide="ignore", invalid="ignore"):
         tau = np.minimum(spacing / across, MAX_CELLS * min(hx, hy) / g)
-        fx = (grid.x[None, :, None] + tau * gx - grid.x[0]) / hx
-        fy = (grid.y[:, None, None] + tau * gy - grid.y[0]) / hy
+        px, py = grid.x[None, :, None] + tau * gx, grid.y[:, None, None] + tau * gy
+        fx, fy = (px - grid.x[0]) / hx, (py - grid.y[0]) / hy
     valid = (g > 1e-9) & np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
     fx, fy = np.where(valid, fx, 0.0), np.where(valid, fy, 0.0)  # a heading at rest over ground: no NaN stencil
     i = np.clip(np.floor(fx).astype(np.int64), 0, nx - 2)
     j = np.clip(np.floor(fy).astype(np.int64), 0, ny - 2)
     sx, sy = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
-    tau = np.where(valid, tau * grid.cost[..., None], UNREACHABLE)  # the cost of the step
+    nodes = cone["nodes"].reshape(-1)
+    c = j * nx + i
+    with np.errstate(invalid="ignore"):
+        correction = cone_time(cone, speed_table(grid), px, py) - _blend(nodes[c], nodes[c + 1], nodes[c + nx],
+                                                                          nodes[c + nx + 1], sx, sy)
+    tau = np.where(valid, tau * grid.cost[..., None] + correction, UNREACHABLE)  # the cost of the step
     return {"tau": tau, "corner": j * nx + i, "sx": sx, "sy": sy, "nx": nx}
 
 
@@ -179,7 +240,7 @@ def _gather(Tf, feet, sel):
     return feet["tau"][sel] + value
 
 
-def _update(T, grid, table, feet, sel, rows, cols, axis, fixed):
+def _update(T, grid, table, cone, feet, sel, rows, cols, axis, fixed):
     """New values at the nodes (rows, cols): the minimum over the headings, refined by the
     vertex of the parabola through the best one and its neighbours."""
     values = _gather(T.reshape(-1), feet, sel)
@@ -192,7 +253,7 @@ def _update(T, grid, table, feet, sel, rows, cols, axis, fixed):
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(curvature > 1e-15, 0.5 * (f0 - f2) / curvature, 0.0)
     refined = k * step + np.clip(shift, -1.0, 1.0) * step
-    best = np.minimum(f1, _candidates(T, grid, table, rows, cols, refined, axis))
+    best = np.minimum(f1, _candidates(T, grid, table, cone, rows, cols, refined, axis))
     new = np.minimum(T[rows, cols], best)
     return np.where(fixed[rows, cols], T[rows, cols], new)
 
@@ -215,14 +276,14 @@ def _uniform_time(grid, X, Y):
     return np.where(ok, root, UNREACHABLE)
 
 
-def _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps):
+def _numpy_sweeps(T, grid, cone, fixed, tol, cutoff, max_sweeps):
     """The Gauss-Seidel sweeps of the module docstring on T (ny, nx) in place, in NumPy (one
     vectorized update per line): (sweeps, the last sweep's change [s])."""
     ny, nx = T.shape
     table = speed_table(grid)
     change, sweeps = math.inf, 0
     orders = [("row", range(ny)), ("row", range(ny - 1, -1, -1)), ("col", range(nx)), ("col", range(nx - 1, -1, -1))]
-    feet = {"row": _feet(grid, 0), "col": _feet(grid, 1)}
+    feet = {"row": _feet(grid, 0, cone), "col": _feet(grid, 1, cone)}
     # a line depends only on itself and its two neighbours (its feet lie there): skip it while none changed
     changed = {"row": np.ones(ny, np.int64), "col": np.ones(nx, np.int64)}
     updated = {"row": np.zeros(ny, np.int64), "col": np.zeros(nx, np.int64)}
@@ -242,7 +303,7 @@ def _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps):
                 else:
                     rows, cols, axis, sel = np.arange(ny), np.full(ny, k), 1, (slice(None), k)
                 old = T[rows, cols]
-                new = _update(T, grid, table, feet[kind], sel, rows, cols, axis, fixed)
+                new = _update(T, grid, table, cone, feet[kind], sel, rows, cols, axis, fixed)
                 moved = np.abs(new - old) > tol * (1.0 + np.minimum(old, UNREACHABLE / 2))
                 if moved.any():
                     T[rows, cols] = new
@@ -259,19 +320,41 @@ def _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps):
     return sweeps, change
 
 
-def _compiled_sweeps(library, T, grid, fixed, tol, cutoff, max_sweeps):
+def _compiled_sweeps(library, T, grid, cone, fixed, tol, cutoff, max_sweeps):
     """:func:`_numpy_sweeps` in the compiled kernel (its feet computed there too)."""
     theta = np.linspace(0.0, 2 * math.pi, HEADINGS, endpoint=False)
     speed = grid.speed_of(theta)
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     return kernel.sweeps(library, T, grid.x, grid.y, grid.u, grid.v, grid.cost, fixed, speed * np.cos(theta),
-                         speed * np.sin(theta), speed_table(grid), hx, hy, MAX_CELLS * min(hx, hy),
+                         speed * np.sin(theta), speed_table(grid), cone, hx, hy, MAX_CELLS * min(hx, hy),
                          2 * math.pi / HEADINGS, tol, cutoff, max_sweeps)
 
 
-def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
+def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200,
+                  extrapolate: bool = True) -> tuple[np.ndarray, dict]:
     """T (ny, nx) [s] on ``grid`` and solver info {"sweeps", "change", "converged", "kernel"
-    ("compiled" or "numpy")}: see the module docstring."""
+    ("compiled" or "numpy"), "cone" (whether the cone was factored out)}: the first-order solve
+    (:func:`solve_first_order`) Richardson-extrapolated with the solve on every other node
+    (:mod:`.extrapolate`; info adds "coarse", the coarse solve's info, and "extrapolated", the
+    share of reachable nodes that took the extrapolated value); ``extrapolate=False``: the
+    first-order solve alone."""
+    fine, info = solve_first_order(grid, tol=tol, max_sweeps=max_sweeps)
+    small = coarse_grid(grid)
+    if not extrapolate or len(small.x) < 4 or len(small.y) < 4:
+        return fine, dict(info, extrapolated=0.0) if extrapolate else info
+    try:
+        rough, coarse = solve_first_order(small, tol=tol, max_sweeps=max_sweeps)
+    except ValueError:  # the goal is not within two coarse cells of a node (it is in a dropped last cell)
+        return fine, dict(info, extrapolated=0.0)
+    speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
+    slack = 4.0 * min(grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]) / max(float(np.min(speeds)), 1e-9)
+    T, share = richardson(fine, rough, UNREACHABLE / 2, slack, grid.blocked)
+    return T, dict(info, coarse=coarse, extrapolated=share, converged=bool(info["converged"] and coarse["converged"]))
+
+
+def solve_first_order(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
+    """The semi-Lagrangian solve of the module docstring alone (first order): T (ny, nx) [s] and
+    the info of :func:`solve_zermelo` without "coarse" and "extrapolated"."""
     grid = replace(grid, x=np.asarray(grid.x, float), y=np.asarray(grid.y, float), u=np.asarray(grid.u, float),
                    v=np.asarray(grid.v, float), cost=grid.running_cost())  # one array, not one per line update
     x, y = grid.x, grid.y
@@ -293,11 +376,13 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -
     # diagonals long at the boat's slowest speed
     speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
     cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(float(np.min(speeds)), 1e-3 * float(np.max(speeds)))
+    cone = factored_cone(grid, speed_table(grid))
     library = kernel.load()
     if library is not None:
-        sweeps, change = _compiled_sweeps(library, T, grid, fixed, tol, cutoff, max_sweeps)
+        sweeps, change = _compiled_sweeps(library, T, grid, cone, fixed, tol, cutoff, max_sweeps)
     else:
-        sweeps, change = _numpy_sweeps(T, grid, fixed, tol, cutoff, max_sweeps)
+        sweeps, change = _numpy_sweeps(T, grid, cone, fixed, tol, cutoff, max_sweeps)
     T = np.where(T < cutoff, T, UNREACHABLE)
     return T, {"sweeps": sweeps, "change": change, "converged": change <= tol * (1.0 + float(
-        np.max(T[T < cutoff], initial=0.0))), "kernel": "numpy" if library is None else "compiled"}
+        np.max(T[T < cutoff], initial=0.0))), "kernel": "numpy" if library is None else "compiled",
+        "cone": bool(cone["on"])}

@@ -44,10 +44,10 @@ _I64 = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
 _OUT_F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags=("C_CONTIGUOUS", "WRITEABLE"))
 _OUT_I64 = np.ctypeslib.ndpointer(dtype=np.int64, flags=("C_CONTIGUOUS", "WRITEABLE"))
 _i64, _f64 = ctypes.c_int64, ctypes.c_double
-_FEET_ARGS = [_i64, _i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _f64, _f64, _f64,
-              _OUT_F64, _OUT_I64, _OUT_F64, _OUT_F64]
+_FEET_ARGS = [_i64, _i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _i64, _f64,
+              _f64, _f64, _f64, _OUT_F64, _OUT_I64, _OUT_F64, _OUT_F64]
 _SWEEPS_ARGS = [_i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _I64, _F64, _I64, _F64, _F64, _F64, _I64, _F64,
-                _F64, _F64, _i64, _f64, _f64, _f64, _f64, _f64, _f64, _f64, _i64, _OUT_F64,
+                _F64, _F64, _i64, _f64, _F64, _F64, _f64, _f64, _f64, _f64, _f64, _f64, _i64, _OUT_F64,
                 ctypes.POINTER(ctypes.c_double)]
 
 
@@ -138,27 +138,37 @@ def load():
         return None
 
 
-def feet(library, axis, x, y, u, v, cost, vx, vy, hx, hy, reach):
+def _cone_arrays(cone):
+    """``hjb.factored_cone``'s dict as the kernel's arrays: [on, goal x, goal y, current u, current v], T0 at the nodes."""
+    flags = np.array([1.0 if cone["on"] else 0.0, *cone["goal"], *cone["current"]], dtype=np.float64)
+    return flags, np.ascontiguousarray(cone["nodes"], dtype=np.float64)
+
+
+def feet(library, axis, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach):
     """The feet of ``hjb._feet`` for sweep ``axis`` (0 rows, 1 columns), computed in C: a dict of
     tau, corner, sx, sy, each (ny, nx, headings) for the rows and (nx, ny, headings) for the columns
-    (line by line along the sweep)."""
+    (line by line along the sweep); ``table``: ``hjb.speed_table``, ``cone``: ``hjb.factored_cone``."""
     ny, nx, nh = u.shape[0], u.shape[1], vx.size
     shape = (ny, nx, nh) if axis == 0 else (nx, ny, nh)
     out = {"tau": np.empty(shape), "corner": np.empty(shape, np.int64), "sx": np.empty(shape), "sy": np.empty(shape)}
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, u, v, cost, vx, vy)]
-    library.apf_zermelo_feet(nx, ny, nh, axis, *f64, hx, hy, reach, out["tau"], out["corner"], out["sx"], out["sy"])
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    library.apf_zermelo_feet(nx, ny, nh, axis, *f64, *_cone_arrays(cone), table, table.size - 1,
+                             (table.size - 1) / (2 * np.pi), hx, hy, reach, out["tau"], out["corner"], out["sx"],
+                             out["sy"])
     return out
 
 
-def sweeps(library, T, x, y, u, v, cost, fixed, vx, vy, table, hx, hy, reach, step, tol, cutoff, max_sweeps):
+def sweeps(library, T, x, y, u, v, cost, fixed, vx, vy, table, cone, hx, hy, reach, step, tol, cutoff, max_sweeps):
     """The sweeps of ``hjb._numpy_sweeps`` on ``T`` (ny, nx, float64, C-contiguous) in place, the feet
     computed in C first: (sweeps done, the last sweep's change [s]).  ``vx``, ``vy`` [m/s]: the boat's
     velocity through the water at the headings 2 pi k / headings (speed times cosine, sine); ``table``: the
-    refinement's speeds (``hjb.speed_table``); ``reach`` [m]: the foot's longest travel."""
+    refinement's speeds (``hjb.speed_table``); ``cone``: the goal's cone factored out
+    (``hjb.factored_cone``); ``reach`` [m]: the foot's longest travel."""
     if not (T.dtype == np.float64 and T.flags.c_contiguous and T.flags.writeable):
         raise ValueError("T must be a writeable C-contiguous float64 array")
-    rows = feet(library, 0, x, y, u, v, cost, vx, vy, hx, hy, reach)
-    cols = feet(library, 1, x, y, u, v, cost, vx, vy, hx, hy, reach)
+    rows = feet(library, 0, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
+    cols = feet(library, 1, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, u, v, cost)]
     fixed = np.ascontiguousarray(fixed, dtype=np.int64)
     table = np.ascontiguousarray(table, dtype=np.float64)
@@ -167,7 +177,7 @@ def sweeps(library, T, x, y, u, v, cost, fixed, vx, vy, table, hx, hy, reach, st
     done = library.apf_zermelo_sweeps(nx, ny, vx.size, *f64, fixed,
                                       rows["tau"], rows["corner"], rows["sx"], rows["sy"],
                                       cols["tau"], cols["corner"], cols["sx"], cols["sy"],
-                                      table, table.size - 1, (table.size - 1) / (2 * np.pi),
+                                      table, table.size - 1, (table.size - 1) / (2 * np.pi), *_cone_arrays(cone),
                                       hx, hy, reach, step, tol, cutoff, max_sweeps, T, ctypes.byref(change))
     if done < 0:
         raise MemoryError("the time-to-go kernel could not allocate its work arrays")

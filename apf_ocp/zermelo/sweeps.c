@@ -4,7 +4,10 @@
  *   T_i = min over headings a of [ cost_i tau + T(x_i + tau (U_i + V(a) a)) ]
  *
  * apf_zermelo_feet:   for one sweep axis, each node and each of the nh headings, the step tau [s]
- *                     (times the running cost), the foot's bilinear corner (flat index) and weights;
+ *                     (times the running cost) plus the goal's cone correction T0(foot) - bilinear T0
+ *                     (T0 the uniform-current time in the goal's current, hjb.factored_cone; cone =
+ *                     {on, goal x, goal y, current u, current v}, cone_nodes T0 at the nodes), the
+ *                     foot's bilinear corner (flat index) and weights;
  *                     the rule of hjb._feet, written out in the same operations, stored line by
  *                     line along the sweep: (ny, nx, nh) for rows (axis 0), (nx, ny, nh) for columns.
  * apf_zermelo_sweeps: Gauss-Seidel line sweeps (rows up, rows down, columns up, columns down), each
@@ -41,6 +44,40 @@ static inline double blend(const double *T, int64_t c, int64_t nx, double sx, do
     return smaller(value, UNREACHABLE);
 }
 
+/* the speed [m/s] at heading theta [rad] in [-2 pi, 4 pi): linear in the table of ntable + 1 speeds at
+ * 2 pi j / ntable (hjb.tabulated_speed) */
+static double speed_at(const double *table, int64_t ntable, double table_scale, double theta)
+{
+    double position = theta * table_scale;
+    int64_t i;
+    double w;
+    if (position < 0)
+        position += (double)ntable;
+    else if (position >= (double)ntable)
+        position -= (double)ntable;
+    i = (int64_t)floor(position);
+    i = i < 0 ? 0 : (i > ntable - 1 ? ntable - 1 : i);
+    w = position - (double)i;
+    return table[i] + w * (table[i + 1] - table[i]);
+}
+
+/* T0 [s] at (px, py): the least root of |d - c T| = V T in the goal's current (hjb.cone_time); 0 when off */
+static double cone_time(const double *cone, const double *table, int64_t ntable, double table_scale,
+                        double px, double py)
+{
+    double dx, dy, speed, a, b, d2, root;
+    if (!(cone[0] > 0))
+        return 0.0;
+    dx = cone[1] - px;
+    dy = cone[2] - py;
+    speed = speed_at(table, ntable, table_scale, atan2(dy, dx));
+    a = speed * speed - (cone[3] * cone[3] + cone[4] * cone[4]);
+    b = dx * cone[3] + dy * cone[4];
+    d2 = dx * dx + dy * dy;
+    root = sqrt(b * b + a * d2);
+    return b > 0 ? d2 / (b + root) : (root - b) / a;
+}
+
 /* the foot point's fractional grid position (fx, fy) -> corner index and weights; 0 when off the grid */
 static int stencil(double fx, double fy, int64_t nx, int64_t ny, int64_t *corner, double *sx, double *sy)
 {
@@ -60,7 +97,8 @@ static int stencil(double fx, double fy, int64_t nx, int64_t ny, int64_t *corner
 void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
                       const double *x, const double *y, const double *u, const double *v, const double *cost,
                       const double *vx_h, const double *vy_h,
-                      double hx, double hy, double reach,
+                      const double *cone, const double *cone_nodes, const double *table, int64_t ntable,
+                      double table_scale, double hx, double hy, double reach,
                       double *tau, int64_t *corner, double *sx, double *sy)
 {
     int64_t row, col, h;
@@ -73,12 +111,14 @@ void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
                 double gy = v[node] + vy_h[h];
                 double g = sqrt(gx * gx + gy * gy);
                 double t = axis == 0 ? hy / fabs(gy) : hx / fabs(gx);
-                double fx, fy;
+                double px, py;
                 t = smaller(t, reach / g);
-                fx = (x[col] + t * gx - x[0]) / hx;
-                fy = (y[row] + t * gy - y[0]) / hy;
-                if (g > 1e-9 && stencil(fx, fy, nx, ny, &corner[k], &sx[k], &sy[k])) {
-                    tau[k] = t * cost[node];
+                px = x[col] + t * gx;
+                py = y[row] + t * gy;
+                if (g > 1e-9 && stencil((px - x[0]) / hx, (py - y[0]) / hy, nx, ny, &corner[k], &sx[k], &sy[k])) {
+                    double correction = cone_time(cone, table, ntable, table_scale, px, py)
+                                        - blend(cone_nodes, corner[k], nx, sx[k], sy[k]);
+                    tau[k] = t * cost[node] + correction;
                 } else {  /* hjb._feet: the stencil of the point (0, 0), never used */
                     stencil(0.0, 0.0, nx, ny, &corner[k], &sx[k], &sy[k]);
                     tau[k] = UNREACHABLE;
@@ -90,7 +130,7 @@ void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
 
 typedef struct {
     int64_t nx, ny, nh, ntable;
-    const double *x, *y, *u, *v, *cost;
+    const double *x, *y, *u, *v, *cost, *cone, *cone_nodes;
     const int64_t *fixed;
     const double *tau[2], *sx[2], *sy[2];
     const int64_t *corner[2];
@@ -98,39 +138,28 @@ typedef struct {
     double table_scale, hx, hy, reach, step;
 } Problem;
 
-/* the speed [m/s] at heading theta [rad] in [-2 pi, 4 pi): linear in the table of ntable + 1 speeds at 2 pi j / ntable */
-static double table_speed(const Problem *p, double theta)
-{
-    double position = theta * p->table_scale;
-    int64_t i;
-    double w;
-    if (position < 0)
-        position += (double)p->ntable;
-    else if (position >= (double)p->ntable)
-        position -= (double)p->ntable;
-    i = (int64_t)floor(position);
-    i = i < 0 ? 0 : (i > p->ntable - 1 ? p->ntable - 1 : i);
-    w = position - (double)i;
-    return p->table[i] + w * (p->table[i + 1] - p->table[i]);
-}
-
-/* cost tau + T(foot) at the refined heading theta from node (row, col), across axis (hjb._candidates) */
+/* cost tau + T(foot) at the refined heading theta from node (row, col), across axis, T(foot) factored
+ * (hjb._candidates) */
 static double candidate(const Problem *p, const double *T, int64_t row, int64_t col, int axis, double theta)
 {
     int64_t node = row * p->nx + col, corner;
-    double speed = table_speed(p, theta);
+    double speed = speed_at(p->table, p->ntable, p->table_scale, theta);
     double gx = p->u[node] + speed * cos(theta);
     double gy = p->v[node] + speed * sin(theta);
     double g = sqrt(gx * gx + gy * gy);
     double t = axis == 0 ? p->hy / fabs(gy) : p->hx / fabs(gx);
-    double sx, sy, value = UNREACHABLE;
+    double sx, sy, px, py, value = UNREACHABLE, correction = 0.0;
     t = smaller(t, p->reach / g);
     if (!(g > 1e-9))
         t = UNREACHABLE;
-    if (stencil((p->x[col] + t * gx - p->x[0]) / p->hx, (p->y[row] + t * gy - p->y[0]) / p->hy,
-                p->nx, p->ny, &corner, &sx, &sy))
+    px = p->x[col] + t * gx;
+    py = p->y[row] + t * gy;
+    if (stencil((px - p->x[0]) / p->hx, (py - p->y[0]) / p->hy, p->nx, p->ny, &corner, &sx, &sy)) {
         value = blend(T, corner, p->nx, sx, sy);
-    return t * p->cost[node] + value;
+        correction = cone_time(p->cone, p->table, p->ntable, p->table_scale, px, py)
+                     - blend(p->cone_nodes, corner, p->nx, sx, sy);
+    }
+    return (t * p->cost[node] + correction) + value;
 }
 
 /* the new T at node (row, col) from the T of now (hjb._update) */
@@ -192,7 +221,7 @@ int64_t apf_zermelo_sweeps(int64_t nx, int64_t ny, int64_t nh,
                            const double *row_tau, const int64_t *row_corner, const double *row_sx, const double *row_sy,
                            const double *col_tau, const int64_t *col_corner, const double *col_sx, const double *col_sy,
                            const double *table, int64_t ntable, double table_scale,
-                           double hx, double hy, double reach, double step,
+                           const double *cone, const double *cone_nodes, double hx, double hy, double reach, double step,
                            double tol, double cutoff, int64_t max_sweeps, double *T, double *change)
 {
     Problem p;
@@ -209,6 +238,7 @@ int64_t apf_zermelo_sweeps(int64_t nx, int64_t ny, int64_t nh,
     }
     p.nx = nx; p.ny = ny; p.nh = nh; p.ntable = ntable;
     p.x = x; p.y = y; p.u = u; p.v = v; p.cost = cost; p.fixed = fixed;
+    p.cone = cone; p.cone_nodes = cone_nodes;
     p.tau[0] = row_tau; p.corner[0] = row_corner; p.sx[0] = row_sx; p.sy[0] = row_sy;
     p.tau[1] = col_tau; p.corner[1] = col_corner; p.sx[1] = col_sx; p.sy[1] = col_sy;
     p.table = table; p.table_scale = table_scale; p.hx = hx; p.hy = hy; p.reach = reach; p.step = step;
