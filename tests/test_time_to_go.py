@@ -468,3 +468,22 @@ def test_the_resolution_key_sets_the_grid_and_the_cache_key(tmp_path, monkeypatc
     assert len(list((tmp_path / "time_to_go").glob("*.npz"))) == 2
     again = cached_time_to_go(apf_ocp.load_scenario(path, ["time_to_go.resolution=10"]))
     assert "loaded_from" in again.info and again.values.shape == coarse.values.shape
+
+
+def test_a_long_narrow_river_gets_cells_across_its_width():
+    """A ferry 5 km along a 400 m river: the box reaches two widths beyond the start and the
+    goal (not half the 5 km), and the width spans at least WIDTH_CELLS cells (the longer side
+    over 200 alone gave 48 m cells, 8 across)."""
+    from apf_ocp.zermelo.grid import RIVER_MARGIN_WIDTHS, WIDTH_CELLS, default_bounds, grid_spacing
+    sc = apf_ocp.Scenario(name="long-river", current=apf_ocp.Uniform(0.5, 0.0), width=400.0,
+                          vehicle=HeadingBoat(speed=3.0), start=(100.0, 50.0), goal=(5100.0, 350.0),
+                          mission=apf_ocp.Mission(finish="goal"))
+    box = default_bounds(sc)
+    assert box == pytest.approx((100.0 - RIVER_MARGIN_WIDTHS * 400.0, 5100.0 + RIVER_MARGIN_WIDTHS * 400.0, 0.0, 400.0))
+    h = grid_spacing(sc, box)
+    assert 400.0 / h >= WIDTH_CELLS - 1e-9
+    ttg = time_to_go(sc)
+    assert len(ttg.y) >= WIDTH_CELLS + 1
+    # straight down the uniform current: the crossing of |d - c T| = V T
+    d = np.array([5000.0, 300.0])
+    assert ttg(100.0, 50.0) == pytest.approx(uniform_reference(np.array([0.5, 0.0]), d, speed=3.0)[0], rel=2e-3)

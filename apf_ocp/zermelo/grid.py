@@ -1,7 +1,7 @@
 """The time-to-go field's grid: its box (:func:`default_bounds`) and its cell size
-(:func:`grid_spacing`: ``time_to_go.resolution``, or chosen so that the narrowest water,
-:func:`narrowest_water`, spans ``time_to_go.cells_across`` cells, within
-``time_to_go.max_cells`` nodes).  docs/time_to_go.md.
+(:func:`grid_spacing`: ``time_to_go.resolution``, or chosen so that the river's width spans
+at least WIDTH_CELLS cells and the narrowest water, :func:`narrowest_water`, spans
+``time_to_go.cells_across`` cells, within ``time_to_go.max_cells`` nodes).  docs/time_to_go.md.
 """
 from __future__ import annotations
 
@@ -19,16 +19,22 @@ DEFAULT_CELLS = 200
 SHORE_POINTS = 256
 #: the default box in open water reaches this fraction of the start-goal distance beyond them
 MARGIN = 0.5
+#: ... and along a river at most this many widths beyond them (a long crossing keeps a box of its length)
+RIVER_MARGIN_WIDTHS = 2.0
+#: the least cells across a river's width (a long, narrow river gets them whatever its length)
+WIDTH_CELLS = 25
 
 
 def default_bounds(scenario) -> tuple:
-    """(x0, x1, y0, y1) [m]: between the banks (a river), or a box about the start and the
-    goal, MARGIN of their distance beyond each (open water)."""
+    """(x0, x1, y0, y1) [m]: between the banks (a river), MARGIN of the start-goal distance
+    beyond them along the river but at most RIVER_MARGIN_WIDTHS widths (and at least half a
+    width); or a box about the start and the goal, MARGIN of their distance beyond each (open
+    water)."""
     (ax_, ay), (bx, by) = scenario.start, scenario.goal
     distance = math.hypot(bx - ax_, by - ay)
     m = MARGIN * distance
     if scenario.width is not None:
-        m = max(m, 0.5 * scenario.width)
+        m = max(min(m, RIVER_MARGIN_WIDTHS * scenario.width), 0.5 * scenario.width)
         return min(ax_, bx) - m, max(ax_, bx) + m, 0.0, scenario.width
     return min(ax_, bx) - m, max(ax_, bx) + m, min(ay, by) - m, max(ay, by) + m
 
@@ -57,8 +63,8 @@ def narrowest_water(scenario) -> float | None:
 def grid_spacing(scenario, bounds, resolution: float | None = None) -> float:
     """The field's cell size [m] on ``bounds`` (x0, x1, y0, y1) [m]: ``resolution`` when
     given, else ``time_to_go.resolution``, else chosen: the longer side over
-    DEFAULT_CELLS, finer where :func:`narrowest_water` is narrower than
-    ``time_to_go.cells_across`` cells.  A grid of more than ``time_to_go.max_cells``
+    DEFAULT_CELLS, at most a river's width over WIDTH_CELLS, finer where
+    :func:`narrowest_water` is narrower than ``time_to_go.cells_across`` cells.  A grid of more than ``time_to_go.max_cells``
     nodes is bad input when the resolution was given, and coarsened to it (a warning)
     when chosen."""
     settings = scenario.time_to_go
@@ -69,6 +75,8 @@ def grid_spacing(scenario, bounds, resolution: float | None = None) -> float:
         h = number(given, key, positive=True)
     else:
         h = max(x1 - x0, y1 - y0) / DEFAULT_CELLS
+        if scenario.width is not None:
+            h = min(h, scenario.width / WIDTH_CELLS)
         gap = narrowest_water(scenario)
         if gap is not None:
             h = min(h, gap / settings.cells_across)
