@@ -108,7 +108,7 @@ def test_the_uniform_current_field_matches_zermelos_closed_form(cached):
     grid = uniform_grid()
     T, info = solve_zermelo(grid)
     X, Y = np.meshgrid(grid.x, grid.y)
-    exact = hjb._uniform_time(grid, X, Y)  # in a uniform current the straight line is optimal: exact everywhere
+    exact = hjb.uniform_time(grid.speed_of, grid.goal, X, Y, grid.u, grid.v)  # in a uniform current the straight line is optimal: exact everywhere
     assert info["kernel"] == "compiled"
     far = np.hypot(X - grid.goal[0], Y - grid.goal[1]) > 3.0
     relative = np.abs(T[far] - exact[far]) / exact[far]

@@ -106,7 +106,7 @@ def test_factoring_the_cone_makes_a_uniform_current_nearly_exact(monkeypatch):
     y = np.linspace(-3.0, 3.0, 76)
     X, Y = np.meshgrid(x, y)
     grid = ZermeloGrid(x, y, np.full(X.shape, 0.4), np.full(X.shape, 0.1), 1.0, (0.0, 0.0))
-    exact = hjb._uniform_time(grid, X, Y)  # the straight line is optimal: exact everywhere
+    exact = hjb.uniform_time(grid.speed_of, grid.goal, X, Y, grid.u, grid.v)  # the straight line is optimal: exact everywhere
     far = np.hypot(X, Y) > 1.0
     T, info = solve_zermelo(grid, tol=1e-11, extrapolate=False)
     factored = np.max(np.abs(T[far] - exact[far]) / exact[far])
@@ -128,13 +128,13 @@ def test_the_cone_is_the_uniform_current_time_and_off_for_a_current_as_fast_as_t
     grid = ZermeloGrid(x, x, np.full(X.shape, 0.3), np.full(X.shape, 0.1), 1.0, (7.0, 8.0))
     cone = hjb.factored_cone(grid, hjb.speed_table(grid))
     assert cone["on"]
-    np.testing.assert_allclose(cone["nodes"], hjb._uniform_time(grid, X, Y), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cone["nodes"], hjb.uniform_time(grid.speed_of, grid.goal, X, Y, grid.u, grid.v), rtol=1e-12, atol=1e-12)
     fast = ZermeloGrid(x, x, np.full(X.shape, 1.0), np.zeros(X.shape), 1.0, (7.0, 8.0))
     cone = hjb.factored_cone(fast, hjb.speed_table(fast))
     assert not cone["on"] and np.all(cone["nodes"] == 0.0)
     T, info = solve_zermelo(fast, extrapolate=False)
     assert not info["cone"] and info["converged"]
     inside = (7.0 - X >= np.abs(8.0 - Y)) & (X < 6.0)  # well inside the reachable half plane
-    exact = hjb._uniform_time(fast, X, Y)
+    exact = hjb.uniform_time(fast.speed_of, fast.goal, X, Y, fast.u, fast.v)
     assert np.max(np.abs(T[inside] - exact[inside]) / exact[inside]) < 0.05  # unfactored: first order, h = 0.25 m
     assert np.all(T[X > 7.5] >= UNREACHABLE / 2)  # only from upstream

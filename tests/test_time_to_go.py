@@ -12,7 +12,7 @@ import pytest
 
 import apf_ocp
 from apf_ocp.errors import ScenarioError
-from apf_ocp.zermelo.field import time_to_go
+from apf_ocp.zermelo.field import cached_time_to_go, time_to_go
 from apf_ocp.world.vehicles import HeadingBoat, Motorboat
 
 from test_zermelo import PROFILES, reference, uniform_reference
@@ -130,8 +130,8 @@ def test_bad_input():
         time_to_go(sc, bounds=(0.0, 5.0, 0.0, 5.0))
     with pytest.raises(ScenarioError, match="resolution"):
         time_to_go(sc, resolution=-1.0)
-    with pytest.raises(ScenarioError, match="steady current"):
-        time_to_go(boat(apf_ocp.ExpressionField("0.1*sin(t)", "0"), (0.0, 0.0), (10.0, 10.0)))
+    with pytest.raises(ScenarioError, match="steady current"):  # the steady readers (the APF's potential)
+        cached_time_to_go(boat(apf_ocp.ExpressionField("0.1*sin(t)", "0"), (0.0, 0.0), (10.0, 10.0)))
 
 
 def test_the_local_minimum_example_converges_on_the_time_to_go_potential_without_escape():

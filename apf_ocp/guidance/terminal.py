@@ -7,7 +7,8 @@ formulation's, and the constraints that come with it.
   end, from the time-to-go field T and the state's velocity, so that the NLP minimises the
   whole time to the goal (a receding horizon with a value-function terminal cost):
 
-  * d = V T(r), the distance T stands for [m] (exactly |r - g| in still water);
+  * d = V T(r, t_N), the distance T stands for [m] (exactly |r - g| in still water), T
+    read at the horizon's end time t_N (the field ignores t in a steady current);
   * s = -V grad T . r', the speed at which that distance closes [m/s];
   * a+, a-: the best acceleration and deceleration along the field's heading n on a straight
     line (``Vehicle.line_accel``: the thrust for the motorboat, the exits of the push
@@ -115,7 +116,9 @@ class TimeToGoTerms:
     def __init__(self, scenario, planner, relaxation):
         hyb = scenario.hybrid
         self.scenario, self.planner, self.relaxation, self.nx = scenario, planner, relaxation, planner.nx
-        self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario))
+        # T(r, t) in a current that changes in time (the field is then unsteady)
+        self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario),
+                                       unsteady=True)
         self.cell = float(self.field.x[1] - self.field.x[0])
         (ax_, ay), (bx, by) = scenario.start, scenario.goal
         self.approach = ca.DM([bx - ax_, by - ay]) / math.hypot(bx - ax_, by - ay)
@@ -132,7 +135,7 @@ class TimeToGoTerms:
         nx, field, hyb = self.nx, self.field, self.scenario.hybrid
         r, goal, tN = xN[:2], p[nx:nx + 2], p[-1] + hyb.horizon
         ground = xN[2:4] + self.planner.planner_current(r, tN)
-        T = field.at()(r)
+        T = field.at_time()(r, tN)  # the time to go from the horizon's end, at its time
         grad = ca.gradient(T, r)
         # |grad T| is about 1/V away from the goal and 0 at it: normalize smoothly there
         heading = -grad / ca.sqrt(ca.sumsqr(grad) + (0.05 / field.speed) ** 2)

@@ -7,6 +7,9 @@ and returns a :class:`TimeToGo`.  It has ``at`` (T as a CasADi Function of the
 position: a potential, a terminal cost, code-generatable), ``characteristic_path`` (the
 optimal path from a start, following -grad T) and ``plot``.
 
+In a current that changes in time it is T(x, y, t) from (x, y) at time t (:mod:`.unsteady`,
+issue 24), with a time axis ``t`` and ``at_time`` T(r, t); ``at`` refuses it (steady readers).
+
 Status (issue 13): the heading boat, the motorboat (a sustained-speed reduction) and the
 sailboat (a heading-dependent one, 45% short of its OCP) in a steady current; a potential
 (``apf.attractive = "time_to_go"``), the OCP's guess, the hybrid's terminal cost for both
@@ -26,22 +29,26 @@ import numpy as np
 from ..world.domain import stopping
 from ..checks import number
 from ..errors import ScenarioError
-from ..world.fields import ScaledField
 from ..world.gridded import grid_fields
 from .hjb import UNREACHABLE, ZermeloGrid, interpolate, solve_zermelo
+from .unsteady import UnsteadyGrid, solve_unsteady, time_spline
 from ..world.splines import spline_function
 from .grid import default_bounds, grid_spacing
-from ..world.vehicles import HeadingBoat, Motorboat, Sailboat
+from .inputs import believed_current, current_in_time, current_key, obstacle_cost, sustained_speed
 
 #: headings tried per step of the characteristic path
 PATH_HEADINGS = 360
+#: the unsteady field's span: this many still-water crossings (start to goal at the field's speed)
+SPAN_CROSSINGS = 3.0
 
 
 @dataclass(eq=False)
 class TimeToGo:
     """T on a grid: ``x`` (nx,), ``y`` (ny,) [m], ``values`` (ny, nx) [s] (``inf`` where
     the goal cannot be reached), the boat's ``speed`` [m/s], the ``goal``, and ``info``
-    (the solver's sweeps and its time [s])."""
+    (the solver's sweeps and its time [s]).  In a current that changes in time, ``t``
+    (nt,) [s] is the time axis and ``values`` (nt, ny, nx) T(x, y, t), the time to go
+    starting at (x, y) at time t; ``current`` is then r, t -> (u, v)."""
     x: np.ndarray
     y: np.ndarray
     values: np.ndarray
@@ -51,7 +58,12 @@ class TimeToGo:
     speed_function: object = field(repr=False, default=None)  # heading [rad] -> speed [m/s], or None: ``speed``
     islands: tuple = ()  # the scenario's islands (the path never enters one)
     info: dict = field(default_factory=dict)
+    t: np.ndarray | None = None  # the time axis [s] of an unsteady field (None: steady)
     _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def steady(self) -> bool:
+        return self.t is None
 
     @property
     def resolution(self) -> float:
@@ -59,7 +71,12 @@ class TimeToGo:
 
     def at(self) -> ca.Function:
         """``T(r) -> t`` [s]: the cubic B-spline through the grid values (exact gradient and
-        Hessian; unreachable nodes are capped at 1.5 times the largest reachable time)."""
+        Hessian; unreachable nodes are capped at 1.5 times the largest reachable time).
+        A steady field only: an unsteady one has :meth:`at_time`."""
+        if not self.steady:
+            raise ScenarioError("this time-to-go field changes in time (its current does): read it with at_time(), "
+                                "T(r, t); the APF potential (apf.attractive) and C export need a steady current",
+                                "stream")
         if "at" not in self._cache:
             finite = np.isfinite(self.values)
             cap = 1.5 * float(self.values[finite].max()) if finite.any() else 1.0
@@ -68,21 +85,48 @@ class TimeToGo:
             r = ca.SX.sym("r", 2)
             # off the box the spline is 0 (the goal's value): continue T from the border instead,
             # at the boat's speed, so T keeps rising away from the goal
-            inside = ca.vertcat(ca.fmin(ca.fmax(r[0], float(self.x[0])), float(self.x[-1])),
-                                ca.fmin(ca.fmax(r[1], float(self.y[0])), float(self.y[-1])))
-            eps = 0.1 * self.resolution  # smooth across the border (a goal may lie on it, as on a bank)
-            beyond = ca.sqrt(ca.sumsqr(r - inside) + eps ** 2) - eps
+            inside, beyond = self._border(r)
             self._cache["at"] = ca.Function("T", [r], [spline(inside) + beyond / self.speed], ["r"], ["T"])
         return self._cache["at"]
 
-    def __call__(self, x, y) -> float:
-        """T at one point [s] (the interpolant)."""
-        return float(self.at()(ca.vertcat(float(x), float(y))))
+    def _border(self, r):
+        """(r clamped to the box, the smoothed distance beyond it [m])."""
+        inside = ca.vertcat(ca.fmin(ca.fmax(r[0], float(self.x[0])), float(self.x[-1])),
+                            ca.fmin(ca.fmax(r[1], float(self.y[0])), float(self.y[-1])))
+        eps = 0.1 * self.resolution  # smooth across the border (a goal may lie on it, as on a bank)
+        return inside, ca.sqrt(ca.sumsqr(r - inside) + eps ** 2) - eps
 
-    def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None):
+    def at_time(self) -> ca.Function:
+        """``T(r, t) -> T`` [s]: for a steady field :meth:`at` (t ignored); for an unsteady one
+        the B-spline cubic in (x, y) and linear in t through the slices (C2 in space, its t
+        clamped to the axis: before it the first slice, past it the last), continued off the
+        box as :meth:`at`."""
+        if "at_time" not in self._cache:
+            r, t = ca.SX.sym("r", 2), ca.SX.sym("t")
+            if self.steady:
+                value = self.at()(r)
+            else:
+                spline = time_spline(self.x, self.y, self.t, self.values)
+                inside, beyond = self._border(r)
+                tc = ca.fmin(ca.fmax(t, float(self.t[0])), float(self.t[-1]))
+                value = spline(ca.vertcat(inside, tc)) + beyond / self.speed
+            self._cache["at_time"] = ca.Function("T", [r, t], [value], ["r", "t"], ["T"])
+        return self._cache["at_time"]
+
+    def __call__(self, x, y, t: float | None = None) -> float:
+        """T at one point [s] (the interpolant), at time ``t`` [s] (default: the axis's start)."""
+        if self.steady:
+            return float(self.at()(ca.vertcat(float(x), float(y))))
+        return float(self.at_time()(ca.vertcat(float(x), float(y)), self.t[0] if t is None else float(t)))
+
+    def characteristic_path(self, start, steps_per_cell: int = 4, t_max: float | None = None,
+                            t0: float | None = None):
         """(t [s], positions (n, 2) [m]): the path from ``start`` that follows the field's
         descent to the goal, until the goal is within one cell; the last step goes
-        straight to it.
+        straight to it.  An unsteady field is followed in time: the path starts at ``t0``
+        [s] (default: the time axis's start; t is then measured from t0), each step reads the
+        slices linearly interpolated at its time (the last slice past the axis) and the
+        current at its time.
 
         Each step holds the heading that makes the grid's T (bilinear between its nodes, as
         the HJB scheme reads it) lowest one cell of travel ahead, and integrates
@@ -94,39 +138,48 @@ class TimeToGo:
         goal = np.asarray(self.goal, float)
         h = self.resolution
         hx, hy = float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0])
-        grid = np.where(np.isfinite(self.values), self.values, UNREACHABLE)
+        t0 = (0.0 if self.steady else float(self.t[0])) if t0 is None else float(t0)
+        grids = np.where(np.isfinite(self.values), self.values, UNREACHABLE)
         theta = np.linspace(0.0, 2 * math.pi, PATH_HEADINGS, endpoint=False)
         heads = np.column_stack([np.cos(theta), np.sin(theta)])
         V = self.speed + 0.0 * theta if self.speed_function is None else np.asarray(self.speed_function(theta), float)
-        umax = float(np.max(np.hypot(*self._current_grid())))
+        times = [0.0] if self.steady else np.linspace(self.t[0], self.t[-1], 9)
+        umax = max(float(np.max(np.hypot(*self._current_grid(s)))) for s in times)
         dt = h / steps_per_cell / (float(V.max()) + umax)
-        t_max = t_max if t_max is not None else 10.0 * self(start[0], start[1]) + 10.0 * dt
-        flow = lambda q: np.asarray(self.current(q)).ravel()  # noqa: E731
+        first = self(start[0], start[1]) if self.steady else self(start[0], start[1], t0)
+        t_max = t_max if t_max is not None else 10.0 * first + 10.0 * dt
+        if self.steady:
+            flow = lambda q, s: np.asarray(self.current(q)).ravel()  # noqa: E731
+            grid_at = lambda s: grids  # noqa: E731
+        else:
+            flow = lambda q, s: np.asarray(self.current(q, t0 + s)).ravel()  # noqa: E731
+            grid_at = lambda s: self._slice_at(grids, t0 + s)  # noqa: E731
         p, t = np.asarray(start, float), 0.0
         ts, ps = [0.0], [p.copy()]
         reached = True
         while np.linalg.norm(p - goal) > h:
-            g = flow(p) + V[:, None] * heads  # the ground velocity of each heading (k, 2)
+            g = flow(p, t) + V[:, None] * heads  # the ground velocity of each heading (k, 2)
             speed = np.hypot(g[:, 0], g[:, 1]) + 1e-300
             ahead = p + g * (h / speed)[:, None]
-            score = interpolate(grid, self.x[0], self.y[0], hx, hy, ahead[:, 0], ahead[:, 1]) + h / speed
+            score = interpolate(grid_at(t + h / float(np.median(speed))), self.x[0], self.y[0], hx, hy,
+                                ahead[:, 0], ahead[:, 1]) + h / speed
             score = np.where(self._in_island(p + dt * g), np.inf, score)
             k = int(np.argmin(score))
             if t >= t_max or not score[k] < UNREACHABLE / 2:
                 reached = False
                 break
             w = V[k] * heads[k]  # the velocity through the water, held over the step
-            k1 = flow(p) + w
-            k2 = flow(p + 0.5 * dt * k1) + w
-            k3 = flow(p + 0.5 * dt * k2) + w
-            k4 = flow(p + dt * k3) + w
+            k1 = flow(p, t) + w
+            k2 = flow(p + 0.5 * dt * k1, t + 0.5 * dt) + w
+            k3 = flow(p + 0.5 * dt * k2, t + 0.5 * dt) + w
+            k4 = flow(p + dt * k3, t + dt) + w
             p = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             t += dt
             ts.append(t)
             ps.append(p.copy())
         # the last piece: straight to the goal in the local current (uniform-current Zermelo)
         d = goal - p
-        c = flow(p)
+        c = flow(p, t)
         Vd = self.speed if self.speed_function is None else float(self.speed_function(math.atan2(d[1], d[0])))
         a2, b = Vd ** 2 - c @ c, d @ c
         if reached and a2 > 0:
@@ -141,15 +194,24 @@ class TimeToGo:
             inside |= island.level(points) < 1.0
         return inside
 
-    def _current_grid(self):
+    def _slice_at(self, grids, t):
+        """The slices (nt, ny, nx) linearly interpolated at time ``t`` [s] (clamped to the axis)."""
+        k = int(np.clip(np.searchsorted(self.t, t) - 1, 0, len(self.t) - 2))
+        w = float(np.clip((t - self.t[k]) / (self.t[k + 1] - self.t[k]), 0.0, 1.0))
+        return (1 - w) * grids[k] + w * grids[k + 1]
+
+    def _current_grid(self, t: float = 0.0):
         X, Y = np.meshgrid(self.x, self.y)
-        uv = np.asarray(self.current.map(X.size)(np.vstack([X.ravel(), Y.ravel()])))
+        points = np.vstack([X.ravel(), Y.ravel()])
+        uv = np.asarray(self.current.map(X.size)(points) if self.steady else self.current.map(X.size)(points, t))
         return uv[0].reshape(X.shape), uv[1].reshape(X.shape)
 
     def plot(self, ax=None, start=None, levels: int = 20):
         """Contours of T and the optimal heading field; the characteristic path from
         ``start`` when given.  Returns the matplotlib Figure."""
         import matplotlib.pyplot as plt
+        if not self.steady:
+            raise ScenarioError("plot draws a steady field; an unsteady one has a slice per time (values[k])", "stream")
         if ax is None:
             fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
         else:
@@ -174,77 +236,25 @@ class TimeToGo:
         return fig
 
 
-def sustained_speed(scenario):
-    """(V, V(heading) or None): the speed through the water [m/s] the field assumes.
-
-    - the heading boat: its own speed;
-    - the motorboat: the mean speed of a rest-to-rest bang-bang crossing of the
-      start-goal distance d at full thrust a, sqrt(a d) / 2;
-    - the sailboat: the same with a(heading) its best acceleration along the heading,
-      from the push circle (radius R = W/2 about c = W/2 (cos beta, sin beta)) and the
-      drag D along -y: R + c . e + D max(0, -e_y); V is then its value from the start
-      towards the goal.
-    Approximations (these boats have no speed bound): docs/time_to_go.md measures them."""
-    vehicle = scenario.vehicle
-    d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
-    if isinstance(vehicle, HeadingBoat):
-        return float(vehicle.speed), None
-    if isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max):
-        return 0.5 * math.sqrt(vehicle.accel_max * d), None
-    if isinstance(vehicle, Sailboat) and scenario.wind is not None and scenario.wind.varies:
-        raise ScenarioError("the time-to-go field assumes a steady, uniform wind; this one varies", "wind",
-                            scenario.source)
-    if isinstance(vehicle, Sailboat) and scenario.wind is not None and scenario.wind.speed > 0:
-        W, beta, D = scenario.wind.speed, scenario.wind.direction, vehicle.drag_max
-
-        def speed(theta):
-            theta = np.asarray(theta, float)
-            accel = 0.5 * W * (1.0 + np.cos(theta - beta)) + D * np.maximum(0.0, -np.sin(theta))
-            return 0.5 * np.sqrt(np.maximum(accel, 0.0) * d)
-        heading = math.atan2(scenario.goal[1] - scenario.start[1], scenario.goal[0] - scenario.start[0])
-        return float(speed(heading)), speed
-    raise ScenarioError("the time-to-go field covers the heading boat, the motorboat with bounded thrust and the "
-                        f"sailboat in wind, not this {vehicle.kind}", "vehicle.type", scenario.source)
-
-
-def believed_current(scenario, knowledge_scale: float = 1.0) -> ca.Function:
-    """r -> (u, v) at t = 0: the guidance's model of the current (the planner's field, scaled)."""
-    base = scenario.planner_current if scenario.planner_current is not None else scenario.current
-    field_ = base if knowledge_scale == 1.0 else ScaledField(base, knowledge_scale)
-    r, t = ca.SX.sym("r", 2), ca.SX.sym("t")
-    uv = ca.vertcat(*field_.velocity(r[0], r[1], t))
-    if ca.depends_on(uv, t):
-        raise ScenarioError("the time-to-go field is computed for a steady current; this one changes in time",
-                            "planner.stream" if scenario.planner_current is not None else "stream", scenario.source)
-    return ca.Function("current", [r], [ca.substitute(uv, t, 0.0)], ["r"], ["uv"])
-
-
-def obstacle_cost(scenario, X, Y) -> np.ndarray | None:
-    """The running cost 1 + sum of the guidance obstacles' potentials at the nodes (None
-    without obstacles): with it T is the least integral of (1 + phi_obstacles) dt, a
-    value function, so the obstacles shape it without making local minima."""
-    if not scenario.obstacles:
-        return None
-    r, goal = ca.SX.sym("r", 2), ca.DM(scenario.goal)
-    phi = sum(o.value(r, goal) for o in scenario.obstacles)
-    f = ca.Function("phi_obstacles", [r], [phi]).map(X.size)
-    values = np.asarray(f(np.vstack([X.ravel(), Y.ravel()]))).reshape(X.shape)
-    return 1.0 + np.clip(np.nan_to_num(values, nan=1e6, posinf=1e6), 0.0, 1e6)
-
-
 def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7,
-               knowledge_scale: float = 1.0, speed: float | None = None) -> TimeToGo:
+               knowledge_scale: float = 1.0, speed: float | None = None,
+               time_span: float | None = None) -> TimeToGo:
     """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
     (default: ``time_to_go.resolution``, or chosen by :func:`grid_spacing`) over ``bounds`` (x0, x1, y0, y1)
     [m] (default: :func:`default_bounds`), in the current the guidance believes
     (``knowledge_scale`` of the planner's field), with the scenario's guidance obstacles
     as a running cost (:func:`obstacle_cost`) and its islands blocked.  ``speed``
-    [m/s] replaces the vehicle's :func:`sustained_speed` (one speed, every heading)."""
+    [m/s] replaces the vehicle's :func:`sustained_speed` (one speed, every heading).
+
+    A current that changes in time gives the unsteady field T(x, y, t)
+    (:func:`apf_ocp.zermelo.unsteady.solve_unsteady`) over t in [0, ``time_span``] [s]
+    (default: SPAN_CROSSINGS start-to-goal crossings at the field's speed, net of the
+    fastest current at the start and the goal, at least one)."""
     if speed is None:
         speed, speed_function = sustained_speed(scenario)
     else:
         speed, speed_function = number(speed, "speed", positive=True), None
-    current = believed_current(scenario, knowledge_scale)
+    current, varies = current_in_time(scenario, knowledge_scale)
     x0, x1, y0, y1 = default_bounds(scenario) if bounds is None else (float(b) for b in bounds)
     for g in stopping(grid_fields(scenario.planner_current or scenario.current)):  # off the data the current is 0
         if bounds is None:
@@ -264,31 +274,64 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
         raise ScenarioError(f"the goal ({gx:g}, {gy:g}) is outside the bounds {x0:g}..{x1:g} x {y0:g}..{y1:g} m",
                             "bounds")
     X, Y = np.meshgrid(xs, ys)
-    uv = np.asarray(current.map(X.size)(np.vstack([X.ravel(), Y.ravel()])))
+    mapped, points = current.map(X.size), np.vstack([X.ravel(), Y.ravel()])
+
+    def current_at(t):
+        uv = np.asarray(mapped(points, t))
+        return uv[0].reshape(X.shape), uv[1].reshape(X.shape)
     blocked = np.zeros(X.shape, bool)
     for island in scenario.islands:  # Island.level on the whole grid at once: < 1 inside
         blocked |= island.level(np.stack([X, Y], axis=-1)) < 1.0
-    grid = ZermeloGrid(xs, ys, uv[0].reshape(X.shape), uv[1].reshape(X.shape), speed_function or speed,
-                       (gx, gy), blocked, obstacle_cost(scenario, X, Y))
+    cost = obstacle_cost(scenario, X, Y)
     tic = time.perf_counter()
-    T, info = solve_zermelo(grid, tol=tol)
+    if varies:
+        grid = UnsteadyGrid(xs, ys, current_at, speed_function or speed, (gx, gy), 0.0,
+                            _span(scenario, current, speed, time_span), blocked, cost)
+        t, T, info = solve_unsteady(grid, tol=tol)
+    else:
+        r, t = ca.SX.sym("r", 2), None
+        current = ca.Function("current", [r], [current(r, 0.0)], ["r"], ["uv"])
+        T, info = solve_zermelo(ZermeloGrid(xs, ys, *current_at(0.0), speed_function or speed, (gx, gy), blocked,
+                                            cost), tol=tol)
     info["solve_s"] = time.perf_counter() - tic
     if not info["converged"]:
-        raise ScenarioError(f"the time-to-go sweeps did not settle in {info['sweeps']} sweeps (last change "
-                            f"{info['change']:.3g} s): try another resolution", "resolution", scenario.source)
+        raise ScenarioError(f"the time-to-go sweeps{' of the last slice' if varies else ''} did not settle in "
+                            f"{info['sweeps']} sweeps (last change {info['change']:.3g} s): try another resolution",
+                            "resolution", scenario.source)
     T = np.where(T >= UNREACHABLE / 2, np.inf, T)
-    return TimeToGo(xs, ys, T, speed, (gx, gy), current=current, speed_function=speed_function,
-                    islands=tuple(scenario.islands), info=info)
+    return TimeToGo(xs, ys, T, speed, (float(gx), float(gy)), current=current, speed_function=speed_function,
+                    islands=tuple(scenario.islands), info=info, t=t)
+
+
+def _span(scenario, current, speed, time_span) -> float:
+    """The unsteady field's span [s] (:func:`time_to_go`)."""
+    if time_span is None:
+        d = math.hypot(scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1])
+        drift = max(float(np.linalg.norm(np.asarray(current(ca.DM(p), 0.0)))) for p in (scenario.start, scenario.goal))
+        time_span = SPAN_CROSSINGS * d / max(speed - drift, 0.25 * speed)
+    return number(time_span, "time_span", positive=True)
 
 
 def cached_time_to_go(scenario, resolution: float | None = None, bounds=None,
                       knowledge_scale: float = 1.0, speed: float | None = None, disk: bool = True,
-                      compute: bool = True) -> TimeToGo | None:
+                      compute: bool = True, unsteady: bool = False) -> TimeToGo | None:
     """:func:`time_to_go`, computed once per scenario object, resolution, bounds, knowledge and
     speed; and with ``disk``, kept in ``cache_root()/time_to_go`` under a sha256 of the resolved
     scenario, those arguments, the package version and the package's code, so another
     run (a sweep's worker, the next CLI call) loads it instead of solving again.  With
-    ``compute = False``, None unless the field is already in memory or on disk."""
+    ``compute = False``, None unless the field is already in memory or on disk.
+
+    A current that changes in time needs ``unsteady = True`` (the caller reads T(r, t):
+    the hybrid's terminal); otherwise it is bad input (the APF potential and the OCP's seed
+    read a steady field), or None with ``compute = False``."""
+    if not unsteady and current_in_time(scenario, knowledge_scale)[1]:
+        if not compute:
+            return None
+        user = ('apf.attractive = "time_to_go" (the APF potential is steady)'
+                if scenario.apf.attractive == "time_to_go" else "this use of the field")
+        raise ScenarioError(f"{user} needs a steady current; this one changes in time (the hybrid's "
+                            'hybrid.terminal = "time_to_go" reads the field T(x, y, t))', current_key(scenario),
+                            scenario.source)
     cache = scenario.__dict__.setdefault("_time_to_go", {})
     key = (resolution, None if bounds is None else tuple(float(b) for b in bounds), float(knowledge_scale),
            None if speed is None else float(speed))
@@ -323,6 +366,7 @@ def _load(path, scenario, key):
     try:
         with np.load(path, allow_pickle=False) as data:
             xs, ys, T = data["x"], data["y"], data["values"]
+            t = data["t"] if "t" in data.files else None
             info = json.loads(str(data["info"]))
     except (OSError, KeyError, ValueError):
         return None
@@ -332,9 +376,10 @@ def _load(path, scenario, key):
     else:
         speed_function = None
     info["loaded_from"] = path
-    return TimeToGo(xs, ys, T, speed, tuple(float(g) for g in scenario.goal),
-                    current=believed_current(scenario, knowledge_scale), speed_function=speed_function,
-                    islands=tuple(scenario.islands), info=info)
+    current = current_in_time(scenario, knowledge_scale)[0] if t is not None else believed_current(scenario,
+                                                                                                    knowledge_scale)
+    return TimeToGo(xs, ys, T, speed, tuple(float(g) for g in scenario.goal), current=current,
+                    speed_function=speed_function, islands=tuple(scenario.islands), info=info, t=t)
 
 
 def _save(path, field_) -> None:
@@ -345,7 +390,8 @@ def _save(path, field_) -> None:
         os.makedirs(os.path.dirname(path), exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".npz")
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, x=field_.x, y=field_.y, values=field_.values,
+            axis = {} if field_.t is None else {"t": field_.t}
+            np.savez(fh, x=field_.x, y=field_.y, values=field_.values, **axis,
                      info=json.dumps({k: v for k, v in field_.info.items() if isinstance(v, (int, float, str, bool))}))
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)

@@ -156,7 +156,7 @@ def factored_cone(grid, table) -> dict:
 def cone_time(cone, table, px, py):
     """T0 [s] at the points (px, py) [m]: the least root of |d - c T| = V T, the goal d away in
     the goal's current c (``cone``), V the speed (``table``, :func:`tabulated_speed`) at the
-    heading from the point to the goal, as :func:`_uniform_time` but c fixed; 0 when the cone is
+    heading from the point to the goal, as :func:`uniform_time` but c fixed; 0 when the cone is
     off.  (-b + sqrt(b^2 + a d^2)) / a for b <= 0, d^2 / (b + sqrt(...)) for b > 0 (no cancellation;
     the kernel's ``cone_time``, operation for operation)."""
     px, py = np.asarray(px, float), np.asarray(py, float)
@@ -258,16 +258,16 @@ def _update(T, grid, table, cone, feet, sel, rows, cols, axis, fixed):
     return np.where(fixed[rows, cols], T[rows, cols], new)
 
 
-def _uniform_time(grid, X, Y):
-    """The least positive root T of |d - c T| = V T (the goal d away, the local current c
-    taken as uniform): (V^2 - |c|^2) T^2 + 2 (d . c) T - |d|^2 = 0.  With a current faster
-    than the boat (a < 0) the goal is reachable downstream (d . c > 0, disc >= 0), at the
-    smaller root; UNREACHABLE otherwise."""
-    cu, cv = grid.u, grid.v
-    V = grid.speed_of(np.arctan2(grid.goal[1] - Y, grid.goal[0] - X))  # near the goal: heading at it
-    a = V * V - (cu * cu + cv * cv)
-    dx, dy = grid.goal[0] - X, grid.goal[1] - Y
-    b, d2 = dx * cu + dy * cv, dx * dx + dy * dy
+def uniform_time(speed_of, goal, X, Y, u, v) -> np.ndarray:
+    """The least positive root T of |d - c T| = V T (the goal d away from (X, Y), c = (u, v) the
+    local current taken as uniform, V = ``speed_of`` the heading towards the goal):
+    (V^2 - |c|^2) T^2 + 2 (d . c) T - |d|^2 = 0.  With a current faster than the boat (a < 0)
+    the goal is reachable downstream (d . c > 0, disc >= 0), at the smaller root; UNREACHABLE
+    otherwise.  The steady seed (:func:`solve_first_order`) and the unsteady one share it."""
+    V = speed_of(np.arctan2(goal[1] - Y, goal[0] - X))  # near the goal: heading at it
+    a = V * V - (u * u + v * v)
+    dx, dy = goal[0] - X, goal[1] - Y
+    b, d2 = dx * u + dy * v, dx * dx + dy * dy
     disc = b * b + a * d2
     with np.errstate(invalid="ignore", divide="ignore"):
         root = np.where(np.abs(a) > 1e-12, (-b + np.sqrt(np.maximum(disc, 0.0))) / a,
@@ -366,7 +366,7 @@ def solve_first_order(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 20
     near = d <= 2.0 * h
     if not near.any():
         raise ValueError("the goal is not on the grid")
-    exact = _uniform_time(grid, X, Y)
+    exact = uniform_time(grid.speed_of, grid.goal, X, Y, grid.u, grid.v)
     T[near] = np.where(exact < UNREACHABLE / 2, exact * grid.cost, UNREACHABLE)[near]
     fixed = near & (T < UNREACHABLE / 2)  # a seed that cannot reach the goal straight may still reach it round
     blocked = np.zeros(X.shape, bool) if grid.blocked is None else np.asarray(grid.blocked, bool)
