@@ -359,3 +359,76 @@ def test_bad_scheme_input_names_the_key(override, words):
     with pytest.raises(apf_ocp.ScenarioError) as err:
         apf_ocp.load_scenario(MOTORBOAT_TOML, [override, *extra])
     assert "hybrid.scheme" in str(err.value) and words in str(err.value)
+
+
+def test_the_capture_ocp_takes_rti_steps_from_its_last_plan_re_timed():
+    """The capture OCP (free final time T, carried per stage as T_{k+1} = T_k) keeps HPIPM's stage
+    structure with nz = nx + 1; its last plan re-timed to the next update starts at the plan's own
+    node n with T (N - n)/N left; and one RTI step from there at a slightly moved state embeds the
+    measurement, cuts the Lagrangian's gradient at least fourfold and lands within 2 % of the full
+    capture solve's final time (three end games, 3-10 m from the goal at 1.5-2.5 m/s)."""
+    sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
+    rh = SoundRH(sc)
+    capture, N = rh.capture, rh.capture.nlp.N
+    order, nz, nu, ng = capture.rti.structure
+    assert nz == [5] * (N + 1) and nu == [2] * N + [0] and sum(nz[1:]) + sum(ng) == capture.nlp.ng
+    goal = np.array(sc.goal)
+    for offset in ([-3.0, -6.0, 0.0, 1.5], [-1.0, -8.0, 0.0, 2.0], [2.0, -10.0, 0.5, 2.5]):
+        x0 = np.r_[goal, 0.0, 0.0] + offset
+        p0 = capture.aim(sc, rh.parameters(x0, 0.0))
+        states = x0 + np.linspace(0.0, 1.0, N + 1)[:, None] * (p0[4:8] - x0)
+        controls, _ = capture.solve(p0, capture.nlp.pack(states, np.zeros((N, 2)), 6.0))
+        assert controls is not None
+        old_states, _, T = capture.nlp.unpack(capture.last)
+        n = capture.applied
+        w_bar, lam_w_bar, lam_g_bar = capture.retimed()
+        new_states, _, T_bar = capture.nlp.unpack(w_bar)
+        np.testing.assert_allclose(new_states[0], old_states[n], atol=1e-12)
+        np.testing.assert_allclose(new_states[-1], old_states[-1], atol=1e-12)
+        assert T_bar == pytest.approx(T * (N - n) / N)
+        t1 = sum(dt for _, dt in controls)
+        x1 = old_states[n] + np.array([0.01, -0.02, 0.001, 0.0])
+        p1 = capture.aim(sc, rh.parameters(x1, t1))
+        ref = capture.nlp.solve(p1, capture.nlp.with_initial_state(w_bar, x1), seeded=True)
+        assert ref.success
+        w, lam_w, lam_g = (np.asarray(v).ravel() for v in capture.rti.feedback(
+            x1, w_bar, lam_w_bar, lam_g_bar, *capture.rti.prepare(w_bar, lam_g_bar, t1)))
+        np.testing.assert_allclose(w[capture.nlp.x_slice(0)], x1, atol=1e-9)
+        dual_before = float(capture.kkt(capture.nlp.with_initial_state(w_bar, x1), p1, lam_w_bar, lam_g_bar)[1])
+        assert float(capture.kkt(w, p1, lam_w, lam_g)[1]) < 0.25 * dual_before
+        assert capture.nlp.unpack(w)[2] == pytest.approx(ref.t_f, rel=2e-2)
+
+
+def test_the_prepared_rti_update_is_the_one_call_update():
+    """The law's two calls, ``rti_prepare`` right after a plan and ``rti_feedback`` at the next
+    measurement, return what the one-call update Function does (its ninth output the RTI flag),
+    and the feedback also the time left after the new plan's horizon."""
+    sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
+    rh = SoundRH(sc)
+    x0 = initial_state(sc)
+    first = rh.nlp.solve(rh.parameters(x0), rh.first_guess(x0))
+    x1 = first.states[sc.hybrid.applied] + np.array([0.01, -0.02, 0.001, 0.0])
+    whole = rh.function(x1, first.w, first.lam_w, first.lam_g, 1, 0.5)
+    split = rh.rti_feedback(x1, 0.5, *rh.rti_prepare(first.w, first.lam_w, first.lam_g, 0.5))
+    assert len(whole) == 9 and len(split) == 10 and int(whole[8]) == 1
+    for a, b in zip(whole, split):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-10)
+    x_N = np.asarray(whole[2]).ravel()[rh.nlp.x_slice(rh.nlp.N)]  # and the time left after the plan
+    assert float(split[9]) == pytest.approx(float(rh.time_left(x_N, rh.parameters(x1, 0.5))), abs=1e-12)
+    assert len(SoundRH(time_to_go(TABLE_3_1[1])).function(x1, first.w, first.lam_w, first.lam_g, 1, 0.5)) == 8
+
+
+def test_a_run_counts_its_rti_steps_and_full_solves():
+    """Every warm fixed-horizon update is an accepted RTI step or a full solve, and every capture
+    update after the first; the feedback phase is a part of each update; the full scheme has no
+    RTI counters."""
+    sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
+    r = apf_ocp.solve(sc, "hybrid")
+    c = r.counters
+    assert r.status == "converged" and c["fallback_steps"] == c["capture_failures"] == 0
+    assert c["rti_steps"] + c["rti_fallbacks"] == c["updates"] - c["capture_updates"] - 1
+    assert c["capture_updates"] >= 2 and c["capture_rti_steps"] + c["capture_rti_fallbacks"] == c["capture_updates"] - 1
+    assert c["capture_rti_steps"] >= 1
+    assert c["rti_steps"] > c["rti_fallbacks"]
+    assert 0 < r.extra["feedback_median_s"] <= r.compute.per_step_median_s
+    assert "rti_steps" not in apf_ocp.solve(time_to_go(TABLE_3_1[1]), "hybrid").counters

@@ -13,6 +13,12 @@ Each update re-solves it from the measured state, seeded with the last capture p
 the first time, the fixed-horizon plan); when it fails, the law goes back to the
 fixed-horizon NLP.  Its first whole intervals covering ``hybrid.step`` are applied, each
 for T/N; within the last step the whole plan is.
+
+With ``hybrid.scheme = "rti"`` the updates after the first take one SQP step
+(:class:`~apf_ocp.guidance.rti.RealTimeIteration`: T_{k+1} = T_k keeps the stage structure) from
+the last plan re-timed to the next update (:meth:`Capture.retimed`), prepared right after the
+plan is made (:meth:`Capture.prepare`); a step that fails the RTI bounds falls back to the full
+solve above.
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ import numpy as np
 
 from ..model.transcription import MultipleShooting
 from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
+from .rti import RTI_DUAL_TOL, RTI_PRIMAL_TOL, RealTimeIteration, rti_qpsol, stage_spans
 
 #: switch to the capture OCP when the plan's time left after its horizon is at most this many horizons
 CAPTURE_WITHIN = 1.0
@@ -70,6 +77,12 @@ class Capture:
         self.kkt = self.nlp.kkt_function()
         self.nlp.solver_for("seeded")  # built now, so that no update pays for it
         self.last = None  # the last capture plan's w, or None when the law is not capturing
+        self.multipliers = None  # its (lam_w, lam_g)
+        self.applied = 0  # how many of its intervals the law applies
+        self.rti = self.prepared = None
+        if hyb.scheme == "rti":
+            p0 = np.concatenate([np.zeros(nx), list(scenario.goal) + [0.0] * (nx - 2), [0.0]])
+            self.rti = RealTimeIteration(self.nlp, self.aim(scenario, p0)[nx:2 * nx], rti_qpsol(hyb.qpsol))
         self.build_s = time.perf_counter() - tic
 
     def guess(self, x, plan_w, plan_nlp, time_left: float) -> np.ndarray:
@@ -105,12 +118,71 @@ class Capture:
         """(controls [(u, dt), ...] to apply, or None when the solve fails the same KKT check
         as the RH update; its iterations)."""
         sol = self.nlp.solve(p, w0, seeded=True)  # measured: warm multipliers made the end game worse
-        viol, dual = (float(v) for v in self.kkt(sol.w, p, sol.lam_w, sol.lam_g))
-        if not (np.all(np.isfinite(sol.w)) and viol <= KKT_PRIMAL_TOL and dual <= KKT_DUAL_TOL):
-            self.last = None
-            return None, sol.iterations
-        self.last = sol.w
-        controls = sol.controls if self.relaxation is None else self.relaxation.to_controls(sol.controls)
-        dt = sol.t_f / self.nlp.N
-        n = self.nlp.N if sol.t_f <= self.hyb.step + 1e-9 else max(1, math.ceil(self.hyb.step / dt - 1e-9))
-        return [(np.asarray(controls[k], float), dt) for k in range(min(n, self.nlp.N))], sol.iterations
+        controls = self._accepted(p, sol.w, sol.lam_w, sol.lam_g, KKT_PRIMAL_TOL, KKT_DUAL_TOL)
+        return controls, sol.iterations
+
+    def _accepted(self, p, w, lam_w, lam_g, primal_tol, dual_tol):
+        """The plan's controls to apply when w passes the KKT check within the bounds (and w becomes
+        the last plan), else None (and there is no last plan)."""
+        w, lam_w, lam_g = (np.asarray(v, float).ravel() for v in (w, lam_w, lam_g))
+        viol, dual = (float(v) for v in self.kkt(w, p, lam_w, lam_g))
+        self.prepared = None
+        if not (np.all(np.isfinite(w)) and viol <= primal_tol and dual <= dual_tol):
+            self.last = self.multipliers = None
+            return None
+        self.last, self.multipliers = w, (lam_w, lam_g)
+        states, controls, t_f = self.nlp.unpack(w)
+        controls = controls if self.relaxation is None else self.relaxation.to_controls(controls)
+        dt = t_f / self.nlp.N
+        n = self.nlp.N if t_f <= self.hyb.step + 1e-9 else max(1, math.ceil(self.hyb.step / dt - 1e-9))
+        self.applied = min(n, self.nlp.N)
+        return [(np.asarray(controls[k], float), dt) for k in range(self.applied)]
+
+    def retimed(self):
+        """The last plan (w, lam_w, lam_g) moved to the next update, after its ``applied`` intervals:
+        T' = T (N - n)/N (at least hybrid.dt), node k at the old fractional node n + k T'/(T/N)
+        (states linearly interpolated, controls of the interval holding the new one's midpoint,
+        multipliers of the nearest old stage; the initial-state and terminal rows keep theirs)."""
+        nlp, N, n = self.nlp, self.nlp.N, self.applied
+        states, controls, T = nlp.unpack(self.last)
+        T_new = max(T * (N - n) / N, self.hyb.dt)
+        j = np.minimum(n + np.arange(N + 1) * T_new / T, N)
+        lo = np.minimum(np.floor(j).astype(int), N - 1)
+        a = (j - lo)[:, None]
+        new_states = (1 - a) * states[lo] + a * states[lo + 1]
+        mid = np.minimum(((j[:-1] + j[1:]) / 2).astype(int), N - 1)
+        w = nlp.pack(new_states, controls[mid], T_new)
+        lam_w, lam_g = (v.copy() for v in self.multipliers)
+        src = np.minimum(np.rint(j[:-1]).astype(int), N - 1)
+        spans, initial = stage_spans(nlp), set(self.rti.initial_rows)
+        rows = [[r for r in self.rti.stage_rows[k] if r not in initial] for k in range(N)]
+        old_w, old_g = self.multipliers
+        for k in range(N):
+            lam_w[spans[k]] = old_w[spans[src[k]]]
+            lam_g[rows[k]] = old_g[rows[src[k]]]
+        return w, lam_w, lam_g
+
+    def prepare(self, t_next: float) -> None:
+        """The RTI's preparation for the update at ``t_next`` [s]: the QP at the re-timed last plan."""
+        if self.rti is None or self.last is None or self.applied >= self.nlp.N:
+            self.prepared = None
+            return
+        w, lam_w, lam_g = self.retimed()
+        self.prepared = (t_next, w, lam_w, lam_g, self.rti.prepare(w, lam_g, t_next))
+
+    def rti_step(self, p):
+        """The RTI's feedback at p = [x, goal, t]: the controls when the step passes the RTI bounds
+        (RTI_PRIMAL_TOL, RTI_DUAL_TOL at the measured state), else None (the law then solves in full
+        from :meth:`guess`; the last plan is kept for it)."""
+        nx, t = self.nlp.nx, float(p[-1])
+        if self.prepared is None or abs(self.prepared[0] - t) > 1e-9:
+            self.prepare(t)
+        if self.prepared is None:
+            return None
+        _, w_bar, lam_w_bar, lam_g_bar, data = self.prepared
+        w, lam_w, lam_g = self.rti.feedback(p[:nx], w_bar, lam_w_bar, lam_g_bar, *data)
+        last, multipliers, applied = self.last, self.multipliers, self.applied
+        controls = self._accepted(p, w, lam_w, lam_g, RTI_PRIMAL_TOL, RTI_DUAL_TOL)
+        if controls is None:
+            self.last, self.multipliers, self.applied = last, multipliers, applied
+        return controls

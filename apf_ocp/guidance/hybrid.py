@@ -168,7 +168,21 @@ class SoundRH(RHUpdate):
         def applied_dt(w):
             return ca.DM.ones(n) * hyb.dt
 
-        return self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm, cold)
+        function = self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm, cold)
+        if self.rti is not None:  # the same warm update in two calls: the preparation apart from the feedback
+            data = [ca.MX.sym(self.rti.prepare.name_out(i), self.rti.prepare.sparsity_out(i)) for i in range(7)]
+            self.rti_prepare = ca.Function("rh_rti_prepare", [w_in, lam_w_in, lam_g_in, t], [
+                w_shift, lw_shift, lg_shift, *self.rti.prepare(w_shift, lg_shift, t)])
+            wb, lwb, lgb = ca.MX.sym("w_bar", nlp.nw), ca.MX.sym("lw_bar", nlp.nw), ca.MX.sym("lg_bar", nlp.ng)
+            sol = self.rti.update(x, t, wb, lwb, lgb, full_warm, data)
+            self.rti_feedback = ca.Function("rh_rti_feedback", [x, t, wb, lwb, lgb, *data], [
+                applied_u(sol["x"]), applied_dt(sol["x"]), sol["x"], sol["lam_x"], sol["lam_g"], sol["ok"],
+                sol["viol"], sol["dual"], sol["rti_step"], self._time_left_of(sol["x"], p)])
+        return function
+
+    def _time_left_of(self, w, p):
+        """The time left after plan w's horizon (``time_left`` at its x_N), 0 without a time-to-go terminal."""
+        return self.time_left(w[self.nlp.x_slice(self.nlp.N)], p) if self.time_left is not None else ca.MX(0)
 
 
 class HybridGuidance(Law):
@@ -197,11 +211,18 @@ class HybridGuidance(Law):
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
                          "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
+        if scenario.hybrid.scheme == "rti":  # what the real-time iteration did: steps taken, full solves instead
+            self.counters.update(rti_steps=0, rti_fallbacks=0, capture_rti_steps=0, capture_rti_fallbacks=0)
         self._left = None  # the time left after the last plan's horizon [s] (time-to-go terminal)
         self.compute_times = []
+        self.feedback_times = []  # per update, measurement to control [s]: the compute less the next one's preparation
+        self._ready = None
         self.iterations = 0
         self.hold = scenario.hybrid.dt
         self._previous = None  # (w, lam_w, lam_g) of the last successful plan
+        # hybrid.scheme = "rti" in Python: (t, QP data) of the next warm update, prepared after a plan
+        self._split, self._prepared = self.rh.rti is not None and "rh_update" not in functions, None
+        self._time_left = None  # rti_feedback's time left after its plan's horizon [s]
         self._plan = []        # controls still to apply: (u, hold), or None for an APF step
         self.plans = []        # every successful plan's positions, for figures: {t, x, y}
 
@@ -211,10 +232,13 @@ class HybridGuidance(Law):
         controls, or APF steps lasting one hybrid step when the update failed."""
         tic = time.perf_counter()  # the whole update: guesses and solves
         self.counters["updates"] += 1
+        self._ready = None  # when the controls were known, if work for the next update followed
         plan = self._capture(t, x, tic)
         if plan is None:
             plan = self._replan(t, x, tic)
-        self.compute_times.append(time.perf_counter() - tic)
+        toc = time.perf_counter()
+        self.compute_times.append(toc - tic)
+        self.feedback_times.append((self._ready or toc) - tic)
         return plan
 
     def _replan(self, t, x, tic):
@@ -234,16 +258,22 @@ class HybridGuidance(Law):
         if time.perf_counter() - tic > hyb.time_budget_s:
             self.counters["over_budget"] += 1
             return self._fallback()
+        plan = list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+        self._ready = time.perf_counter()  # the controls are known: the rest is for the next update
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         states = rh.nlp.unpack(self._previous[0])[0]
-        if rh.time_left is not None:
-            self._left = float(rh.time_left(states[-1], rh.parameters(x, t)))
+        if rh.time_left is not None:  # rti_feedback returns it; rh_update does not
+            left = self._time_left if self._time_left is not None else rh.time_left(states[-1], rh.parameters(x, t))
+            self._left = float(left)
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
-        return list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+        if self._split:  # hybrid.scheme = "rti": the next warm update's preparation
+            t_next = t + sum(h for _, h in plan)
+            self._prepared = (t_next, rh.rti_prepare(*self._previous, t_next))
+        return plan
 
     def _fallback(self):
         """One hybrid step of APF steps (None items), and no plan to warm-start from."""
-        self._previous = None
+        self._previous = self._prepared = None
         self.counters["fallback_steps"] += 1
         return [None] * max(1, int(round(self.scenario.hybrid.step / self.scenario.apf.dt)))
 
@@ -255,8 +285,13 @@ class HybridGuidance(Law):
         if capture is None or (capture.last is None and (self._left is None or self._previous is None
                                                          or self._left > CAPTURE_WITHIN * hyb.horizon)):
             return None
-        w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0)
-        controls, iterations = capture.solve(capture.aim(self.scenario, self.rh.parameters(x, t)), w0)
+        p, controls, iterations = capture.aim(self.scenario, self.rh.parameters(x, t)), None, 0
+        if capture.rti is not None and capture.last is not None:  # hybrid.scheme = "rti": one SQP step first
+            controls = capture.rti_step(p)
+            self.counters["capture_rti_steps" if controls is not None else "capture_rti_fallbacks"] += 1
+        if controls is None:
+            w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0)
+            controls, iterations = capture.solve(p, w0)
         self.iterations += iterations
         self._previous, self._left = None, None
         if controls is None:
@@ -266,6 +301,8 @@ class HybridGuidance(Law):
             self.counters["over_budget"] += 1
             capture.last = None
             return self._fallback()
+        self._ready = time.perf_counter()
+        capture.prepare(t + sum(dt for _, dt in controls))  # the next update's QP, before the plan is applied
         self.counters["capture_updates"] += 1
         states = capture.nlp.unpack(capture.last)[0]
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
@@ -273,13 +310,26 @@ class HybridGuidance(Law):
 
     def _solve(self, x, args, warm, t):
         """One call of the RH update: (u, dt, w, lam_w, lam_g, ok); its iterations are counted."""
+        prepared, self._prepared, function = self._prepared, None, self.rh.function
+        self._time_left = None
+        stepped = False  # an accepted RTI step: one QP, no NLP iterations
         try:
-            u, dt, w, lam_w, lam_g, ok, _, _ = self.rh.function(x, *args, warm, t)
+            if warm and prepared is not None and abs(prepared[0] - t) < 1e-6:  # the feedback phase only
+                function = self.rh.rti_feedback
+                u, dt, w, lam_w, lam_g, ok, *rest = function(x, t, *prepared[1])
+                self._time_left = rest[3]
+            else:
+                u, dt, w, lam_w, lam_g, ok, *rest = function(x, *args, warm, t)
             ok = bool(int(ok))
+            if warm and len(rest) > 2:  # hybrid.scheme = "rti": the update's rti_step flag
+                stepped = bool(int(rest[2]))
+                self.counters["rti_steps" if stepped else "rti_fallbacks"] += 1
         except RuntimeError:
             u = dt = w = lam_w = lam_g = None
             ok = False
-        self.iterations += int(self.rh.solver_stats(warm).get("iter_count", 0))
+        if not stepped:
+            stats = self.rh.solver_stats(warm) if function is self.rh.function else fallback_stats(self.rh.rti)
+            self.iterations += int(stats.get("iter_count", 0))
         return u, dt, w, lam_w, lam_g, ok
 
     def warnings(self):
@@ -298,6 +348,14 @@ class HybridGuidance(Law):
         return np.asarray(u, float)
 
 
+def fallback_stats(rti) -> dict:
+    """The stats of the RTI's fallback solve from its last call (empty before one)."""
+    try:
+        return rti.fallback.stats()
+    except RuntimeError:
+        return {}
+
+
 def run_hybrid(scenario, progress=None, functions=None, **options):
     """``solve(scenario, "hybrid")``; ``functions`` may hold ``rh_update`` and ``apf_law``."""
     if options:
@@ -305,4 +363,5 @@ def run_hybrid(scenario, progress=None, functions=None, **options):
     law = HybridGuidance(scenario, functions)
     result = run_law("hybrid", law.plant, law, law.build_s, progress, {"hybrid": asdict(scenario.hybrid)})
     result.extra["plans"] = law.plans  # the plan of each replanning (positions), for the animation
+    result.extra["feedback_median_s"] = float(np.median(law.feedback_times)) if law.feedback_times else 0.0
     return result

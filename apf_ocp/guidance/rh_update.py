@@ -35,7 +35,8 @@ class RHUpdate:
     first guess, the APF's rollout, and ignores them); u (nu x applied)
     the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
     passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
-    |grad L|_inf <= KKT_DUAL_TOL).  No NumPy runs inside it, so it can be
+    |grad L|_inf <= KKT_DUAL_TOL).  With ``hybrid.scheme = "rti"`` a ninth output ``rti_step`` is 1
+    when the real-time iteration's step was accepted, 0 when the full solve ran.  No NumPy runs inside it, so it can be
     code-generated with solvers that support it.
     """
 
@@ -43,6 +44,8 @@ class RHUpdate:
     #: left after the horizon [s], for the time-to-go terminal; None otherwise
     capture = None
     time_left = None
+    #: the fixed-horizon NLP's real-time iteration (apf_ocp/guidance/rti.py) with ``hybrid.scheme = "rti"``
+    rti = None
     #: False when the "warm" branch is a cold solve too (Listing B.8 cold-starts every update):
     #: a failed update is then not retried
     warm_starts = True
@@ -63,7 +66,7 @@ class RHUpdate:
     def _compile(self, applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm_solve, cold_solve):
         """Wrap cold and warm solves (each (x, w, lam_w, lam_g, t) -> outputs) in one switch Function."""
         kkt = self.nlp.kkt_function()
-        branches = []
+        branches, rti = [], self.rti is not None
         for name, solve in (("cold", cold_solve), ("warm", warm_solve)):
             sol = solve()
             w, lw, lg = sol["x"], sol["lam_x"], sol["lam_g"]
@@ -74,8 +77,10 @@ class RHUpdate:
                 finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
                 ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
             u, dt = applied_u(w), applied_dt(w)
-            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t],
-                                        [u, dt, w, lw, lg, ok, viol, dual]))
+            outs = [u, dt, w, lw, lg, ok, viol, dual]
+            if rti:  # the RTI step's flag: 1 accepted, 0 the full solve ran (and 0 on a cold start)
+                outs.append(sol.get("rti_step", ca.MX(0)))
+            branches.append(ca.Function(f"rh_{name}", [x, w_in, lam_w_in, lam_g_in, t], outs))
         self.branches = branches  # their stats() hold the last solve's (iterations, status)
         switch = ca.Function.conditional("rh_switch", [branches[0]], branches[1])
         xs, ws = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.nlp.nw)
@@ -83,5 +88,6 @@ class RHUpdate:
         ts = ca.MX.sym("t")
         outs = switch(warm, xs, ws, lws, lgs, ts)
         names = ["u", "dt", "w_opt", "lam_w_opt", "lam_g_opt", "ok", "primal_violation", "dual_residual"]
+        names += ["rti_step"] if rti else []
         return ca.Function("rh_update", [xs, ws, lws, lgs, warm, ts], outs,
                            ["x", "w", "lam_w", "lam_g", "warm", "t"], names)

@@ -10,8 +10,11 @@ prediction, not the measurement), with the shifted multipliers lam_bar:
     min_d  1/2 d' H d + grad f(w_bar)' d
     s.t.   lbg - g(w_bar) <= J(w_bar) d <= ubg - g(w_bar),   lbw - w_bar <= d <= ubw - w_bar
 
-H the Lagrangian's exact Hessian at (w_bar, lam_bar), each stage block shifted by its Gershgorin bound
-to eigenvalues of at least ``HESSIAN_MARGIN`` (:func:`convex_blocks`), so the QP is convex.  The measured
+H the Hessian at (w_bar, lam_bar) of the cost plus the path, island and terminal rows times their
+multipliers (the dynamics' second derivatives left out: Gauss-Newton in the gaps, which were 2/3 of
+the sailboat's preparation), each stage block shifted by its Gershgorin bound to eigenvalues of at
+least ``HESSIAN_MARGIN`` (:func:`convex_blocks`), so the QP is convex.  A free final time (the capture
+OCP) is a state T_k of every stage with T_{k+1} = T_k, so the stage structure holds.  The measured
 state x enters only the initial-state rows x_0 - x = 0, whose bounds move by x - x_bar_0: everything
 else, the *preparation* (shift, derivatives, Hessian clipping, QP matrices), does not depend on x
 (checked when built), and the *feedback* is that bound shift and one QP solve.  The new plan is
@@ -41,17 +44,23 @@ RTI_PRIMAL_TOL = 1e-1
 #: Newton step further per update); this bounds how far from stationary the applied plan may be
 RTI_DUAL_TOL = 1e-1
 #: the smallest eigenvalue of each stage's Hessian block after the shift: the controls' curvature where
-#: the exact Hessian has none (thrust and push enter the dynamics linearly), so a step stays local.
-#: Measured (sailboat): 1e-4 rejected every step (tangent moves far outside the push disk), 1e-1 slowed
-#: the run by 0.7 s, 3e-2 kept t_f within 0.5 s of the full scheme
-HESSIAN_MARGIN = 3e-2
+#: the Hessian has none (thrust and push enter the dynamics linearly), so a step stays local.
+#: Measured (Table 3.1 sailboat, time-to-go terminal): with the dynamics' exact curvature 1e-4 rejected
+#: every step and 3e-2 was used; without it (Gauss-Newton gaps) 3e-2 left t_f/OCP 1.100 / 1.104 at
+#: U_max 5 / 10 (full scheme 1.070 / 1.074), 1e-2 1.080 / 1.086, 3e-3 1.063 / 1.071, 1e-3 1.055 / 1.062
+#: with 1-2 more rejected steps, 1e-1 1.180 / 1.138
+HESSIAN_MARGIN = 3e-3
 
 #: HPIPM's own defaults of the five options CasADi's generated HPIPM C never sets.  CasADi's Python
 #: interface (3.7-3.8) rejects these names ("Unknown option") and takes them from HPIPM's
 #: d_set_default_ocp_qp_ipm_arg instead, so they are recorded here, for a generated QP to set
 HPIPM_UNSET_DEFAULTS = {"dual_gap_max": 1e15, "lam0_min": 1e-9, "t0_min": 1e-9, "t0_init": 2, "update_fact_exit": 1}
-#: the HPIPM options passed: its "robust" mode; a QP of this size converges in 10-20 iterations
-HPIPM_OPTIONS = {"mode": "robust", "iter_max": 50, "warm_start": 0}
+#: the HPIPM options passed: its "robust" mode, its residual bounds at 1e-6 instead of the mode's 1e-8.
+#: Measured (motorboat, U_max 5): at 1e-8 the QPs of the braking phase stalled at iter_max = 50 (1 ms
+#: each, against 0.2 ms at 6 iterations) and their steps passed the RTI bounds anyway; at 1e-6 each
+#: takes at most 11 iterations and the same 44 of 52 steps are accepted
+HPIPM_OPTIONS = {"mode": "robust", "iter_max": 20, "warm_start": 0,
+                 "res_g_max": 1e-6, "res_b_max": 1e-6, "res_d_max": 1e-6, "res_m_max": 1e-6}
 
 
 def rti_qpsol(qpsol: str) -> str:
@@ -59,19 +68,28 @@ def rti_qpsol(qpsol: str) -> str:
     return "hpipm" if ca.has_conic("hpipm") else qpsol
 
 
+def stage_spans(nlp):
+    """Each stage's slice of w: z_k = x_k (and T_k with a free final time), then u_k (k < N)."""
+    ends = [nlp.u_slice(k).stop for k in range(nlp.N)] + [nlp.nw]
+    return [slice(nlp.x_slice(k).start, ends[k]) for k in range(nlp.N + 1)]
+
+
 def stage_structure(nlp):
-    """HPIPM's view of a fixed-horizon MultipleShooting NLP from its constraint Jacobian's pattern:
-    (row order, nx per stage, nu per stage, ng per stage).  A row touching stage k and k + 1 is one
-    of stage k's gap rows x_{k+1} - F(x_k, u_k); a row touching stage k only is one of its
-    constraints (the initial state's, the path's, at N the terminal ones)."""
-    if nlp.nz != nlp.nx:
-        raise ValueError("the real-time iteration needs a fixed horizon (no time variable)")
-    N, nw = nlp.N, nlp.nw
-    stage = np.full(nw, -1)
-    for k in range(N + 1):
-        stage[nlp.x_slice(k)] = k
-        if k < N:
-            stage[nlp.u_slice(k)] = k
+    """HPIPM's view of a MultipleShooting NLP: (row order, nz per stage, nu per stage, ng per stage)."""
+    order, nz, nu, ng, _ = stage_rows(nlp)
+    return order, nz, nu, ng
+
+
+def stage_rows(nlp):
+    """:func:`stage_structure` from the constraint Jacobian's pattern, and each stage's rows
+    (gap rows, then its own constraints).  A row touching stage k and
+    k + 1 is one of stage k's gap rows z_{k+1} - F(z_k, u_k); a row touching stage k only is one of
+    its constraints (the initial state's, the path's, at N the terminal ones).  With a free final
+    time z_k = [x_k; T_k] and T_{k+1} = T_k is a gap row, so the structure holds."""
+    N, nz = nlp.N, nlp.nz
+    stage = np.full(nlp.nw, -1)
+    for k, span in enumerate(stage_spans(nlp)):
+        stage[span] = k
     jac = ca.jacobian(nlp.nlp["g"], nlp.nlp["x"]).sparsity()
     gaps, lincon = [[] for _ in range(N)], [[] for _ in range(N + 1)]
     rows, cols = np.array(jac.get_triplet()[0]), np.array(jac.get_triplet()[1])
@@ -84,15 +102,16 @@ def stage_structure(nlp):
             gaps[lo].append(r)
         else:
             raise ValueError(f"constraint row {r} couples stages {lo} and {hi}: not an OCP structure")
-    if any(len(rows_k) != nlp.nx for rows_k in gaps):
-        raise ValueError("each stage needs nx gap rows")
+    if any(len(rows_k) != nz for rows_k in gaps):
+        raise ValueError("each stage needs nz gap rows")
     order = [r for k in range(N) for r in gaps[k] + lincon[k]] + lincon[N]
-    return order, [nlp.nx] * (N + 1), [nlp.nu] * N + [0], [len(c) for c in lincon]
+    per_stage = [gaps[k] + lincon[k] for k in range(N)] + [lincon[N]]
+    return order, [nz] * (N + 1), [nlp.nu] * N + [0], [len(c) for c in lincon], per_stage
 
 
 def qp_options(qpsol: str, structure) -> dict:
     """The conic options: HPIPM gets the stage structure; every solver keeps quiet and does not raise."""
-    _, nx, nu, ng = structure
+    _, nx, nu, ng = structure[:4]
     if qpsol == "hpipm":
         return {"N": len(nx) - 1, "nx": nx, "nu": nu, "ng": ng, "hpipm": dict(HPIPM_OPTIONS), "error_on_fail": False}
     return {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
@@ -116,7 +135,7 @@ class RealTimeIteration:
         self.goal = ca.DM(goal)
         if nlp.np != 2 * nx + 1:
             raise ValueError("the real-time iteration expects p = [x_start, goal, t]")
-        self.structure = stage_structure(nlp)
+        *self.structure, self.stage_rows = stage_rows(nlp)
         order = self.structure[0]
         self.order = order
         w, p = nlp.nlp["x"], nlp.nlp["p"]
@@ -128,8 +147,12 @@ class RealTimeIteration:
         self.initial_rows = sorted(set(dep_g.get_triplet()[0]))
         if len(self.initial_rows) != nx or ca.jacobian(f, x_start).nnz() or dep_g.nnz() != nx:
             raise ValueError("the measured state must enter only the initial-state rows")
-        hess = convex_blocks(ca.hessian(f + ca.dot(lam, g), w)[0], nlp)
-        lin = ca.Function("rti_linearise", [w, p, lam], [g, ca.jacobian(g, w), ca.gradient(f, w), hess])
+        # the Lagrangian's curvature without the dynamics' (their second derivatives were 2/3 of the
+        # sailboat's preparation): the cost's and the path, island and terminal rows' only
+        curved = sorted(set(range(ng)) - {r for k in range(nlp.N) for r in self.stage_rows[k][:nlp.nz]})
+        hess = convex_blocks(ca.hessian(f + ca.dot(lam[curved], g[curved]), w)[0], nlp)
+        lin = ca.Function("rti_linearise", [w, p, lam], [g, ca.jacobian(g, w), ca.gradient(f, w), hess],
+                          {"cse": True} if isinstance(w, ca.SX) else {})  # the sailboat's: a quarter fewer instructions
         h_sp = hess.sparsity()
         a_sp = ca.DM(lin.sparsity_out(1), 1.0)[order, :].sparsity()
         self.qp = ca.conic("rti_qp", qpsol, {"h": h_sp, "a": a_sp}, qp_options(qpsol, self.structure))
@@ -168,14 +191,21 @@ class RealTimeIteration:
         """One RTI step (CasADi symbols or numbers): (w, lam_w, lam_g)."""
         return self.feedback(x, w_bar, lam_w_bar, lam_g_bar, *self.prepare(w_bar, lam_g_bar, t))
 
-    def update(self, x, t, w_bar, lam_w_bar, lam_g_bar, full_solve):
+    def update(self, x, t, w_bar, lam_w_bar, lam_g_bar, full_solve, data=None):
         """The RTI step with its fallback, as symbols: a dict of the new ``x`` (plan), ``lam_x``,
-        ``lam_g``, ``ok``, ``viol`` and ``dual`` (KKT check at the measured state).  ``full_solve(x, w, lam_w,
+        ``lam_g``, ``ok``, ``viol``, ``dual`` (KKT check at the measured state) and ``rti_step`` (1 when
+        the RTI step was accepted, 0 when the full solve ran).  ``full_solve(x, w, lam_w,
         lam_g, t)`` is the full warm solve (an nlpsol call's outputs) run instead when the RTI step
-        fails its bounds; its point is checked against the strict bounds of the RH update."""
+        fails its bounds; its point is checked against the strict bounds of the RH update.  ``data``:
+        the QP of ``prepare`` made beforehand (symbols), else it is formed here."""
         nlp, nx, nw, ng = self.nlp, self.nlp.nx, self.nlp.nw, self.nlp.ng
         kkt = nlp.kkt_function()
-        w, lw, lg, accept, viol, dual = self.check(x, w_bar, lam_w_bar, lam_g_bar, t)
+        if data is None:
+            w, lw, lg, accept, viol, dual = self.check(x, w_bar, lam_w_bar, lam_g_bar, t)
+        else:
+            w, lw, lg = self.feedback(x, w_bar, lam_w_bar, lam_g_bar, *data)
+            viol, dual = kkt(w, ca.vertcat(x, self.goal, t), lw, lg)
+            accept = checked(w, viol, dual, RTI_PRIMAL_TOL, RTI_DUAL_TOL)
         # the two outcomes as Functions of the same inputs, for a switch that runs only one
         xs, ts = ca.MX.sym("x", nx), ca.MX.sym("t")
         ws, lws, lgs = ca.MX.sym("w", nw), ca.MX.sym("lw", nw), ca.MX.sym("lg", ng)
@@ -185,12 +215,13 @@ class RealTimeIteration:
         sol = full_solve(xs, ws, lws, lgs, ts)
         fv, fd = kkt(sol["x"], ca.vertcat(xs, self.goal, ts), sol["lam_x"], sol["lam_g"])
         full = ca.Function("rti_fallback", ins, [sol["x"], sol["lam_x"], sol["lam_g"],
-                                                 checked(sol["x"], fv, fd, KKT_PRIMAL_TOL, KKT_DUAL_TOL), fv, fd])
-        keep = ca.Function("rti_accept", ins, [rs, rlw, rlg, ca.MX(1), rv, rd])
+                                                 checked(sol["x"], fv, fd, KKT_PRIMAL_TOL, KKT_DUAL_TOL), fv, fd,
+                                                 ca.MX(0)])
+        keep = ca.Function("rti_accept", ins, [rs, rlw, rlg, ca.MX(1), rv, rd, ca.MX(1)])
         self.fallback = full
         outs = ca.Function.conditional("rti_or_full", [full], keep)(accept, x, t, w_bar, lam_w_bar, lam_g_bar,
                                                                     w, lw, lg, viol, dual)
-        return dict(zip(["x", "lam_x", "lam_g", "ok", "viol", "dual"], outs))
+        return dict(zip(["x", "lam_x", "lam_g", "ok", "viol", "dual", "rti_step"], outs))
 
 
 def convex_blocks(hess, nlp):
@@ -202,7 +233,7 @@ def convex_blocks(hess, nlp):
     iteration fails ("Failure in convexification") on some of the sailboat's blocks."""
     blocks, start = [], 0
     for k in range(nlp.N + 1):
-        size = nlp.nx + (nlp.nu if k < nlp.N else 0)
+        size = nlp.nz + (nlp.nu if k < nlp.N else 0)
         block = ca.densify(hess[start:start + size, start:start + size])
         diag = ca.diag(block)
         rows = diag - (ca.sum2(ca.fabs(block)) - ca.fabs(diag))
