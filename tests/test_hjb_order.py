@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.optimize import brentq
 
 import apf_ocp
@@ -138,3 +139,32 @@ def test_the_cone_is_the_uniform_current_time_and_off_for_a_current_as_fast_as_t
     exact = hjb.uniform_time(fast.speed_of, fast.goal, X, Y, fast.u, fast.v)
     assert np.max(np.abs(T[inside] - exact[inside]) / exact[inside]) < 0.05  # unfactored: first order, h = 0.25 m
     assert np.all(T[X > 7.5] >= UNREACHABLE / 2)  # only from upstream
+
+
+def test_extrapolation_keeps_the_exact_seeds_and_no_time_beats_the_straight_line():
+    """Richardson leaves the goal's exact seeds (two cells) alone, and no extrapolated T is below
+    the least time any path takes: the distance at the boat's speed plus the fastest current (a
+    band of 1.5 m/s across a 1 m/s boat's goal once gave 0.0756 s where 0.1003 s is exact)."""
+    x, y = np.linspace(0.0, 4.0, 41), np.linspace(0.0, 2.0, 21)
+    X, Y = np.meshgrid(x, y)
+    u = np.where(np.abs(Y - 1.0) < 0.5, 1.5, 0.0)
+    grid = hjb.ZermeloGrid(x, y, u, 0.0 * X, 1.0, (2.0, 1.0))
+    T, info = hjb.solve_zermelo(grid)
+    plain, _ = hjb.solve_zermelo(grid, extrapolate=False)
+    d = np.hypot(X - 2.0, Y - 1.0)
+    seeds = d <= 2.0 * 0.1
+    assert info["extrapolated"] > 0.5
+    np.testing.assert_array_equal(T[seeds], plain[seeds])
+    assert np.all(T >= d / (1.0 + 1.5) - 1e-12)
+
+
+def test_a_grid_whose_arrays_disagree_is_refused_before_the_kernel_reads_them():
+    from apf_ocp.errors import ScenarioError
+    x, y = np.linspace(0.0, 4.0, 41), np.linspace(0.0, 2.0, 21)
+    X, _ = np.meshgrid(x, y)
+    good = dict(x=x, y=y, u=0.0 * X, v=0.0 * X, speed=1.0, goal=(2.0, 1.0))
+    for key, bad in (("u", np.zeros((3, 3))), ("cost", np.ones((2, 2))), ("blocked", np.zeros((21, 40), bool))):
+        with pytest.raises(ScenarioError, match=f"grid.{key}"):
+            hjb.solve_zermelo(hjb.ZermeloGrid(**{**good, key: bad}))
+    T, _ = hjb.solve_zermelo(hjb.ZermeloGrid(**good, cost=2.0))  # a scalar cost is every node's
+    assert T[10, 0] == pytest.approx(2.0 * 2.0, rel=1e-6)

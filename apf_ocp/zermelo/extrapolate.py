@@ -56,12 +56,13 @@ def coarse_on_fine(coarse: np.ndarray, shape: tuple) -> np.ndarray:
     return out
 
 
-def richardson(fine: np.ndarray, coarse: np.ndarray, limit: float, slack: float, blocked=None):
+def richardson(fine: np.ndarray, coarse: np.ndarray, limit: float, slack: float, keep=None, floor=None):
     """(T_R (ny, nx) [s], the share of the reachable fine nodes that took it): T_R = T_h + I(T_h - T_2h),
     the difference taken on the coarse nodes (where both are below ``limit``; above it: unreachable, or
     a blend with the unreachable placeholder) and interpolated (:func:`coarse_on_fine`), where the node
-    is not ``blocked`` and |I(T_h - T_2h)| <= MAX_CORRECTION T_h + ``slack`` [s]; T_h elsewhere (module
-    docstring).  T_R is clipped at 0."""
+    is not in ``keep`` (islands, the goal's exact seeds) and |I(T_h - T_2h)| <= MAX_CORRECTION T_h +
+    ``slack`` [s]; T_h elsewhere (module docstring).  T_R is clipped below at ``floor`` (ny, nx) [s],
+    the least time any path can take (else 0)."""
     on_coarse = fine[::2, ::2]
     ok = (on_coarse < limit) & (coarse < limit)
     difference = np.where(ok, on_coarse - coarse, np.inf)
@@ -69,8 +70,9 @@ def richardson(fine: np.ndarray, coarse: np.ndarray, limit: float, slack: float,
     with np.errstate(invalid="ignore"):
         small_step = np.isfinite(step) & (np.abs(step) <= MAX_CORRECTION * fine + slack)
     use = (fine < limit) & small_step & (fine > 0)
-    if blocked is not None:
-        use &= ~np.asarray(blocked, bool)
-    out = np.where(use, np.maximum(fine + np.where(use, step, 0.0), 0.0), fine)
+    if keep is not None:
+        use &= ~np.asarray(keep, bool)
+    least = 0.0 if floor is None else floor
+    out = np.where(use, np.maximum(fine + np.where(use, step, 0.0), least), fine)
     share = float(use.sum()) / max(int((fine < limit).sum()), 1)
     return out, share

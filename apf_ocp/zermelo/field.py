@@ -30,7 +30,8 @@ from ..world.domain import stopping
 from ..checks import number
 from ..errors import ScenarioError
 from ..world.gridded import grid_fields
-from .hjb import UNREACHABLE, ZermeloGrid, interpolate, solve_zermelo
+from .hjb import interpolate, solve_zermelo
+from .problem import UNREACHABLE, ZermeloGrid
 from .unsteady import UnsteadyGrid, solve_unsteady, time_spline
 from ..world.splines import spline_function
 from .grid import default_bounds, grid_spacing

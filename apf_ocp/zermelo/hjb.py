@@ -57,46 +57,20 @@ Richardson-extrapolates (:mod:`.extrapolate`): second order where T is smooth
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from . import kernel
 from .extrapolate import coarse_grid, richardson
+from .problem import UNREACHABLE, ZermeloGrid, checked, uniform_time  # noqa: F401 (re-exported)
 
 #: headings tried per node (the best is then refined by a parabola through it and its neighbours)
 HEADINGS = 48
 #: the most cells a foot point may travel (a characteristic almost along the sweep's lines)
 MAX_CELLS = 4.0
-#: a value this large is "unreachable" (kept finite so interpolation stays finite)
-UNREACHABLE = 1e9
 #: intervals of the speed table the refined heading's speed is interpolated in (:func:`speed_table`)
 SPEED_TABLE = 4096
-
-
-@dataclass
-class ZermeloGrid:
-    """The problem on a grid: node coordinates ``x`` (nx,), ``y`` (ny,) [m], the current
-    ``u``, ``v`` (ny, nx) [m/s], the boat's ``speed`` [m/s], the ``goal`` [m],
-    ``blocked`` (ny, nx) nodes no path may use (islands; outside the banks is off the grid),
-    and ``cost`` (ny, nx) the running cost per second (>= 1; None: 1, so T is a time).
-    With a cost, T is the least integral of the cost to the goal, and the HJB equation
-    reads V |grad T| - U . grad T = cost."""
-    x: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-    speed: object  # [m/s]: a number, or a vectorized function of the heading angle [rad] (an anisotropic boat)
-    goal: tuple
-    blocked: np.ndarray | None = None
-    cost: np.ndarray | None = None
-
-    def speed_of(self, theta):
-        """The speed through the water [m/s] at heading(s) ``theta`` [rad]."""
-        return self.speed(theta) if callable(self.speed) else self.speed + 0.0 * np.asarray(theta)
-
-    def running_cost(self) -> np.ndarray:
-        return np.ones(self.u.shape) if self.cost is None else np.asarray(self.cost, float)
 
 
 def _blend(t00, t10, t01, t11, sx, sy):
@@ -258,24 +232,6 @@ def _update(T, grid, table, cone, feet, sel, rows, cols, axis, fixed):
     return np.where(fixed[rows, cols], T[rows, cols], new)
 
 
-def uniform_time(speed_of, goal, X, Y, u, v) -> np.ndarray:
-    """The least positive root T of |d - c T| = V T (the goal d away from (X, Y), c = (u, v) the
-    local current taken as uniform, V = ``speed_of`` the heading towards the goal):
-    (V^2 - |c|^2) T^2 + 2 (d . c) T - |d|^2 = 0.  With a current faster than the boat (a < 0)
-    the goal is reachable downstream (d . c > 0, disc >= 0), at the smaller root; UNREACHABLE
-    otherwise.  The steady seed (:func:`solve_first_order`) and the unsteady one share it."""
-    V = speed_of(np.arctan2(goal[1] - Y, goal[0] - X))  # near the goal: heading at it
-    a = V * V - (u * u + v * v)
-    dx, dy = goal[0] - X, goal[1] - Y
-    b, d2 = dx * u + dy * v, dx * dx + dy * dy
-    disc = b * b + a * d2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        root = np.where(np.abs(a) > 1e-12, (-b + np.sqrt(np.maximum(disc, 0.0))) / a,
-                        np.where(b > 0, d2 / (2 * np.maximum(b, 1e-300)), UNREACHABLE))
-    ok = (disc >= 0) & np.isfinite(root) & (root >= 0) & ((a > 1e-12) | (b > 0))
-    return np.where(ok, root, UNREACHABLE)
-
-
 def _numpy_sweeps(T, grid, cone, fixed, tol, cutoff, max_sweeps):
     """The Gauss-Seidel sweeps of the module docstring on T (ny, nx) in place, in NumPy (one
     vectorized update per line): (sweeps, the last sweep's change [s])."""
@@ -338,6 +294,7 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200,
     (:mod:`.extrapolate`; info adds "coarse", the coarse solve's info, and "extrapolated", the
     share of reachable nodes that took the extrapolated value); ``extrapolate=False``: the
     first-order solve alone."""
+    grid = checked(grid)
     fine, info = solve_first_order(grid, tol=tol, max_sweeps=max_sweeps)
     small = coarse_grid(grid)
     if not extrapolate or len(small.x) < 4 or len(small.y) < 4:
@@ -347,16 +304,23 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200,
     except ValueError:  # the goal is not within two coarse cells of a node (it is in a dropped last cell)
         return fine, dict(info, extrapolated=0.0)
     speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
-    slack = 4.0 * min(grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]) / max(float(np.min(speeds)), 1e-9)
-    T, share = richardson(fine, rough, UNREACHABLE / 2, slack, grid.blocked)
+    h = min(grid.x[1] - grid.x[0], grid.y[1] - grid.y[0])
+    slack = 4.0 * h / max(float(np.min(speeds)), 1e-9)
+    X, Y = np.meshgrid(grid.x, grid.y)
+    d = np.hypot(X - grid.goal[0], Y - grid.goal[1])
+    keep = d <= 2.0 * h  # the exact seeds stay exact
+    if grid.blocked is not None:
+        keep |= np.asarray(grid.blocked, bool)
+    # no path is faster than the straight line at the boat's fastest speed plus the fastest current
+    fastest = float(np.max(speeds)) + float(np.max(np.hypot(grid.u, grid.v)))
+    T, share = richardson(fine, rough, UNREACHABLE / 2, slack, keep, floor=d / fastest)
     return T, dict(info, coarse=coarse, extrapolated=share, converged=bool(info["converged"] and coarse["converged"]))
 
 
 def solve_first_order(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200) -> tuple[np.ndarray, dict]:
     """The semi-Lagrangian solve of the module docstring alone (first order): T (ny, nx) [s] and
     the info of :func:`solve_zermelo` without "coarse" and "extrapolated"."""
-    grid = replace(grid, x=np.asarray(grid.x, float), y=np.asarray(grid.y, float), u=np.asarray(grid.u, float),
-                   v=np.asarray(grid.v, float), cost=grid.running_cost())  # one array, not one per line update
+    grid = checked(grid)
     x, y = grid.x, grid.y
     X, Y = np.meshgrid(x, y)
     h = min(x[1] - x[0], y[1] - y[0])

@@ -59,7 +59,8 @@ import casadi as ca
 import numpy as np
 
 from ..world.splines import not_a_knot, pad_axis, pad_values, spline_coefficients
-from .hjb import UNREACHABLE, ZermeloGrid, solve_zermelo, uniform_time
+from .hjb import solve_zermelo
+from .problem import UNREACHABLE, ZermeloGrid, uniform_time
 
 #: headings tried per node per slice (the best is refined by a parabola through it and its neighbours)
 HEADINGS = 48
