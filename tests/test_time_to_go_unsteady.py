@@ -13,6 +13,7 @@ import pytest
 
 import apf_ocp
 from apf_ocp.errors import ScenarioError
+from apf_ocp.guidance.terminal import terminal_speed
 from apf_ocp.world.vehicles import HeadingBoat
 from apf_ocp.zermelo.field import cached_time_to_go, time_to_go
 from apf_ocp.zermelo.hjb import ZermeloGrid, solve_zermelo
@@ -181,3 +182,21 @@ def test_the_hybrid_on_the_unsteady_time_to_go_terminal_is_within_10_percent_of_
     r = apf_ocp.solve(sc, "hybrid")
     assert ocp.status == "converged" and r.status == "converged", (ocp.status, r.status, r.message)
     assert r.t_f <= 1.10 * ocp.t_f, (r.t_f, ocp.t_f)
+    assert r.counters["past_field_span"] == 0 and not r.warnings  # the field covers every plan's end
+
+
+def test_plans_that_end_past_the_fields_time_axis_are_counted_and_warned(monkeypatch, tmp_path):
+    """Past its last time the field is read as steady at that slice: a run whose plans end there
+    says so (a field spanning a fifth of a crossing, against the default three)."""
+    from apf_ocp.zermelo import field
+    monkeypatch.setenv("APF_OCP_CACHE", str(tmp_path))  # the short field is not the cached one
+    monkeypatch.setattr(field, "SPAN_CROSSINGS", 0.2)
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "examples" / "tidal_reversal.toml",
+                               ["hybrid.terminal='time_to_go'", "mission.t_max=8"])
+    r = apf_ocp.solve(sc, "hybrid")
+    until = cached_time_to_go(sc, knowledge_scale=sc.hybrid.knowledge_scale, speed=terminal_speed(sc),
+                              unsteady=True).t[-1]
+    plans = [p["t"] for p in r.extra["plans"]]
+    late = sum(t + sc.hybrid.horizon > until for t in plans)
+    assert late > 0 and r.counters["past_field_span"] >= late
+    assert any("time-to-go field's last time" in w for w in r.warnings), r.warnings

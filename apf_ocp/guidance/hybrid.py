@@ -98,6 +98,8 @@ class SoundRH(RHUpdate):
         step = step_function(dyn, 2, "rh_step")
 
         terms = time_to_go_terms(scenario, planner, self.relaxation)  # one field evaluation for cost and constraints
+        #: the latest time [s] the terminal's field covers (a current that changes in time), else None
+        self.field_until = None if terms is None or terms.field.steady else float(terms.field.t[-1])
         cost_to_go = terminal_cost(scenario, planner, self.relaxation, terms)
 
         def progress(xk, p):  # distance to go along the plan [m / (10 m/s)]: arriving earlier is cheaper
@@ -211,6 +213,8 @@ class HybridGuidance(Law):
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
                          "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
+        if getattr(self.rh, "field_until", None) is not None:  # plans that end past the field's time axis
+            self.counters["past_field_span"] = 0
         if scenario.hybrid.scheme == "rti":  # what the real-time iteration did: steps taken, full solves instead
             self.counters.update(rti_steps=0, rti_fallbacks=0, capture_rti_steps=0, capture_rti_fallbacks=0)
         self._left = None  # the time left after the last plan's horizon [s] (time-to-go terminal)
@@ -232,6 +236,8 @@ class HybridGuidance(Law):
         controls, or APF steps lasting one hybrid step when the update failed."""
         tic = time.perf_counter()  # the whole update: guesses and solves
         self.counters["updates"] += 1
+        if "past_field_span" in self.counters and t + self.scenario.hybrid.horizon > self.rh.field_until:
+            self.counters["past_field_span"] += 1  # the terminal reads the field's last slice, as if steady
         self._ready = None  # when the controls were known, if work for the next update followed
         plan = self._capture(t, x, tic)
         if plan is None:
@@ -334,8 +340,12 @@ class HybridGuidance(Law):
 
     def warnings(self):
         c = self.counters
-        return [f"the RH update failed or ran over its budget {c['fallback_steps']} of {c['updates']} times; the APF "
-                "steered instead"] if c["fallback_steps"] else []
+        out = [f"the RH update failed or ran over its budget {c['fallback_steps']} of {c['updates']} times; the APF "
+               "steered instead"] if c["fallback_steps"] else []
+        if c.get("past_field_span"):
+            out.append(f"{c['past_field_span']} of {c['updates']} plans ended after the time-to-go field's last time "
+                       f"({self.rh.field_until:.4g} s): their terminal read the current there as steady")
+        return out
 
     def __call__(self, t, x):
         if not self._plan:
