@@ -351,14 +351,20 @@ def test_rti_reaches_the_goal_as_the_full_scheme_does(path):
 
 
 @pytest.mark.parametrize("override, words", [("hybrid.scheme='newton'", "choose one of full, rti"),
-                                              ("hybrid.scheme=1", "expected one of"),
-                                              ("hybrid.formulation='thesis'", "formulation/backend"),
-                                              ("hybrid.backend='c'", "not sound/c")])
+                                              ("hybrid.scheme=1", "expected one of")])
 def test_bad_scheme_input_names_the_key(override, words):
-    extra = [] if "scheme=" in override else ["hybrid.scheme='rti'"]
     with pytest.raises(apf_ocp.ScenarioError) as err:
-        apf_ocp.load_scenario(MOTORBOAT_TOML, [override, *extra])
+        apf_ocp.load_scenario(MOTORBOAT_TOML, [override])
     assert "hybrid.scheme" in str(err.value) and words in str(err.value)
+
+
+def test_the_thesis_formulation_runs_its_cold_solves_under_the_default_scheme():
+    """Listing B.8 cold-starts IPOPT every update: with the default scheme (rti) it has no RTI."""
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["hybrid.formulation='thesis'", "hybrid.current_knowledge='none'",
+                                                "vehicle.accel_max=inf"])
+    assert sc.hybrid.scheme == "rti"
+    law = HybridGuidance(sc)
+    assert isinstance(law.rh, ThesisRH) and law.rh.rti is None and "rti_steps" not in law.counters
 
 
 def test_the_capture_ocp_takes_rti_steps_from_its_last_plan_re_timed():

@@ -41,11 +41,12 @@ def apf_guess(problem) -> np.ndarray:
 
 
 def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxation=None) -> ca.Function:
-    """``(x, t) -> w``: the APF law (``law_function``, see
+    """``(x, t, u_prev) -> w``: the APF law (``law_function``, see
     :func:`apf_ocp.guidance.apf.apf_law_function`) rolled out open loop from x at
     time t [s] over ``nlp``'s horizon in the planner's model (intervals of ``dt``),
     as a guess for an RH NLP: controls clipped into the bounds, or mapped to the
-    relaxed control set.  One Function, so the RH update can form its own cold start."""
+    relaxed control set; ``u_prev`` the control before the plan (``nlp.n_prev`` values: none
+    without a rate limit).  One Function, so the RH update can form its own cold start."""
     nx = planner.nx
     x, mem, t = ca.SX.sym("x", nx), ca.SX.sym("memory", len(initial_memory())), ca.SX.sym("t")
     u, mem_next, _, _ = law_function(x, mem, t)
@@ -60,4 +61,6 @@ def apf_plan_guess(law_function: ca.Function, planner, nlp, dt: float, relaxatio
     else:
         lo, hi = nlp.control_bounds(0)
         us = ca.fmin(ca.fmax(us, ca.DM(lo)), ca.DM(hi))
-    return ca.Function("apf_plan_guess", [x0, t0], [nlp.pack(states, us)], ["x", "t"], ["w"])
+    previous = ca.MX.sym("u_prev", nlp.n_prev)
+    w = nlp.pack(states, us, previous=previous if nlp.n_prev else None)
+    return ca.Function("apf_plan_guess", [x0, t0, previous], [w], ["x", "t", "u_prev"], ["w"])

@@ -58,7 +58,7 @@ class Capture:
     """The capture OCP (module docstring) over the fixed-horizon NLP's model ``step``."""
 
     def __init__(self, scenario, step, nx, nu, *, lbu, ubu, path, lbx, ubx, state_path, relaxation=None,
-                 terminal_map=None):
+                 terminal_map=None, rate_limit=None):
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.hyb, self.relaxation = hyb, relaxation
@@ -73,7 +73,8 @@ class Capture:
                                     state_path=state_path, terminal="fixed", t_min=hyb.dt,
                                     t_max=CAPTURE_T_MAX * hyb.horizon, solver="ipopt",
                                     solver_options={"ipopt": {"max_wall_time": hyb.time_budget_s}},
-                                    max_iter=hyb.max_iter, tol=1e-6, terminal_map=terminal_map)
+                                    max_iter=hyb.max_iter, tol=1e-6, terminal_map=terminal_map,
+                                    rate_limit=rate_limit)
         self.kkt = self.nlp.kkt_function()
         self.nlp.solver_for("seeded")  # built now, so that no update pays for it
         self.last = None  # the last capture plan's w, or None when the law is not capturing
@@ -81,24 +82,24 @@ class Capture:
         self.applied = 0  # how many of its intervals the law applies
         self.rti = self.prepared = None
         if hyb.scheme == "rti":
-            p0 = np.concatenate([np.zeros(nx), list(scenario.goal) + [0.0] * (nx - 2), [0.0]])
+            p0 = self.nlp.parameter_vector(np.zeros(nx), list(scenario.goal) + [0.0] * (nx - 2), 0.0)
             self.rti = RealTimeIteration(self.nlp, self.aim(scenario, p0)[nx:2 * nx], rti_qpsol(hyb.qpsol))
         self.build_s = time.perf_counter() - tic
 
-    def guess(self, x, plan_w, plan_nlp, time_left: float) -> np.ndarray:
+    def guess(self, x, plan_w, plan_nlp, time_left: float, previous=None) -> np.ndarray:
         """w0: the last capture plan from the measured state ``x``, its final time less the
         step just applied; else the fixed-horizon plan ``plan_w`` of ``plan_nlp`` stretched
-        to its horizon plus ``time_left`` [s]."""
+        to its horizon plus ``time_left`` [s]; ``previous`` the control applied last (with a rate limit)."""
         if self.last is not None:
             states, controls, T = self.nlp.unpack(self.last)
             states = states.copy()
             states[0] = x
-            return self.nlp.pack(states, controls, max(T - self.hyb.step, self.hyb.dt))
+            return self.nlp.pack(states, controls, max(T - self.hyb.step, self.hyb.dt), previous)
         states, controls, _ = plan_nlp.unpack(plan_w)
         states = states.copy()
         states[0] = x
         T = min(self.hyb.horizon + max(time_left, 0.0), CAPTURE_T_MAX * self.hyb.horizon)
-        return self.nlp.pack(states, controls, T)
+        return self.nlp.pack(states, controls, T, previous)
 
     @staticmethod
     def aim(scenario, p) -> np.ndarray:
@@ -108,9 +109,9 @@ class Capture:
         not while it still slides towards the goal along it."""
         p, line = np.array(p, float), finish_line(scenario)
         if line is not None:
-            nx = (len(p) - 1) // 2
+            nx = len(scenario.vehicle.states)
             p[nx + 1] = line
-            if nx == 4:
+            if scenario.vehicle.has_velocity_state:
                 p[nx + 2], p[nx + 3] = 0.0, towards_goal(scenario) * CROSSING_SPEED * scenario.mission.speed_tol
         return p
 
@@ -151,10 +152,10 @@ class Capture:
         a = (j - lo)[:, None]
         new_states = (1 - a) * states[lo] + a * states[lo + 1]
         mid = np.minimum(((j[:-1] + j[1:]) / 2).astype(int), N - 1)
-        w = nlp.pack(new_states, controls[mid], T_new)
+        w = nlp.pack(new_states, controls[mid], T_new, controls[n - 1])  # u_{-1}: the last one applied
         lam_w, lam_g = (v.copy() for v in self.multipliers)
         src = np.minimum(np.rint(j[:-1]).astype(int), N - 1)
-        spans, initial = stage_spans(nlp), set(self.rti.initial_rows)
+        spans, initial = stage_spans(nlp), set(nlp.initial_rows)
         rows = [[r for r in self.rti.stage_rows[k] if r not in initial] for k in range(N)]
         old_w, old_g = self.multipliers
         for k in range(N):

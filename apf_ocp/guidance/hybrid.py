@@ -57,7 +57,7 @@ from ..model.transcription import MultipleShooting
 from ..world.vehicles import Sailboat
 from .apf import APFGuidance
 from .capture import CAPTURE_WITHIN, Capture
-from .rh_update import RHUpdate, solver_options
+from .rh_update import RHUpdate, slew_rate, solver_options
 from .rti import RealTimeIteration, rti_qpsol
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 from .thesis_rh import ThesisRH
@@ -109,8 +109,10 @@ class SoundRH(RHUpdate):
         if scenario.width is not None:  # the plant ends a run at a bank, so a measured state is never beyond one
             lbx[1], ubx[1] = max(lbx[1], 0.0), min(ubx[1], scenario.width)
         opts, islands = solver_options(hyb), path_constraints(scenario.islands, step, margin=scenario.mission.island_margin)
+        #: the planned control's largest change [control units / s] (hybrid.rate_limit), or None
+        self.slew = slew_rate(scenario, self.relaxation)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
-                                    state_path=islands,
+                                    state_path=islands, rate_limit=self.slew,
                                     terminal="free", terminal_cost=cost_to_go, fixed_time=hyb.horizon,
                                     terminal_path=terminal_constraints(scenario, planner, self.relaxation, terms),
                                     stage_cost=progress if hyb.progress_weight > 0 else None,
@@ -120,7 +122,7 @@ class SoundRH(RHUpdate):
             xN, pN = ca.SX.sym("xN", nx), ca.SX.sym("p", self.nlp.np)
             self.time_left = ca.Function("time_left", [xN, pN], [cost_to_go(xN, pN)])
             self.capture = Capture(scenario, step, nx, nu, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
-                                   state_path=islands, relaxation=self.relaxation,
+                                   state_path=islands, relaxation=self.relaxation, rate_limit=self.slew,
                                    terminal_map=ground_frame(self.planner, nx) if vehicle.has_velocity_state else None)
         self.guess = apf_plan_guess(APFGuidance(self.planner).function, self.planner, self.nlp, hyb.dt,
                                     self.relaxation)
@@ -129,14 +131,16 @@ class SoundRH(RHUpdate):
         self.function = self._build_function()
         self.build_s = time.perf_counter() - tic
 
-    def parameters(self, x, t=0.0):
-        """p = [x, goal at rest, t] (NumPy; the update Function forms the same inside)."""
-        return np.concatenate([x, list(self.scenario.goal) + [0.0] * (len(x) - 2), [t]])
+    def parameters(self, x, t=0.0, previous=None):
+        """p = [x, goal at rest, (u_prev,) t] (NumPy; the update Function forms the same inside);
+        ``previous`` the last applied control in the NLP's control space (default 0)."""
+        return self.nlp.parameter_vector(np.asarray(x, float), list(self.scenario.goal) + [0.0] * (len(x) - 2), t,
+                                         previous)
 
-    def first_guess(self, x, t=0.0) -> np.ndarray:
+    def first_guess(self, x, t=0.0, previous=None) -> np.ndarray:
         """The APF's rollout in the planner's model over the horizon (the cold
         branch of the update forms the same inside)."""
-        return np.asarray(self.guess(x, t)).ravel()
+        return np.asarray(self.guess(x, t, np.zeros(self.nlp.n_prev) if previous is None else previous)).ravel()
 
     def _build_function(self) -> ca.Function:
         nlp, hyb, nx = self.nlp, self.scenario.hybrid, self.nx
@@ -144,17 +148,19 @@ class SoundRH(RHUpdate):
         x, w_in, t = ca.MX.sym("x", nx), ca.MX.sym("w", nlp.nw), ca.MX.sym("t")
         lam_w_in, lam_g_in = ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
         goal = ca.DM(list(self.scenario.goal) + [0.0] * (nx - 2))
-        p = ca.vertcat(x, goal, t)
+        # the control applied last: the plan's u_{n-1}, carried at z_n (a cold call's caller writes it there)
+        previous = w_in[nlp.previous_slice(n)]
+        p = nlp.parameter_vector(x, goal, t, previous)
         bounds = dict(p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
         w_shift, lw_shift, lg_shift = nlp.shift(w_in, lam_w_in, lam_g_in, n, t0=t)
 
         def cold():  # from the APF's rollout: the update needs no guess from outside
-            return nlp.solver(x0=self.guess(x, t), **bounds)
+            return nlp.solver(x0=self.guess(x, t, previous), **bounds)
 
         def full_warm(xs, ws, lws, lgs, ts):
             box = {k: v for k, v in bounds.items() if k != "p"}
             return nlp.warm_solver()(x0=nlp.with_initial_state(ws, xs), lam_x0=lws, lam_g0=lgs,
-                                     p=ca.vertcat(xs, goal, ts), **box)
+                                     p=nlp.parameter_vector(xs, goal, ts, w=ws), **box)
 
         def warm():
             if self.rti is not None:  # hybrid.scheme = "rti": one SQP step, the full solve its fallback
@@ -179,7 +185,8 @@ class SoundRH(RHUpdate):
             sol = self.rti.update(x, t, wb, lwb, lgb, full_warm, data)
             self.rti_feedback = ca.Function("rh_rti_feedback", [x, t, wb, lwb, lgb, *data], [
                 applied_u(sol["x"]), applied_dt(sol["x"]), sol["x"], sol["lam_x"], sol["lam_g"], sol["ok"],
-                sol["viol"], sol["dual"], sol["rti_step"], self._time_left_of(sol["x"], p)])
+                sol["viol"], sol["dual"], sol["rti_step"],
+                self._time_left_of(sol["x"], nlp.parameter_vector(x, goal, t, w=wb))])
         return function
 
     def _time_left_of(self, w, p):
@@ -215,7 +222,7 @@ class HybridGuidance(Law):
                          "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
         if getattr(self.rh, "field_until", None) is not None:  # plans that end past the field's time axis
             self.counters["past_field_span"] = 0
-        if scenario.hybrid.scheme == "rti":  # what the real-time iteration did: steps taken, full solves instead
+        if self.rh.rti is not None:  # what the real-time iteration did: steps taken, full solves instead
             self.counters.update(rti_steps=0, rti_fallbacks=0, capture_rti_steps=0, capture_rti_fallbacks=0)
         self._left = None  # the time left after the last plan's horizon [s] (time-to-go terminal)
         self.compute_times = []
@@ -228,6 +235,7 @@ class HybridGuidance(Law):
         self._split, self._prepared = self.rh.rti is not None and "rh_update" not in functions, None
         self._time_left = None  # rti_feedback's time left after its plan's horizon [s]
         self._plan = []        # controls still to apply: (u, hold), or None for an APF step
+        self._applied = np.zeros(self.rh.nlp.n_prev) if isinstance(self.rh, SoundRH) else None  # last u, NLP space
         self.plans = []        # every successful plan's positions, for figures: {t, x, y}
 
     def update(self, t, x):
@@ -251,6 +259,8 @@ class HybridGuidance(Law):
         rh, hyb = self.rh, self.scenario.hybrid
         if self._previous is None:
             args, warm = (np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng)), 0
+            if self._applied is not None and len(self._applied):  # the update reads u_prev where a shift finds it
+                args[0][rh.nlp.previous_slice(hyb.applied)] = self._applied
         else:
             args, warm = self._previous, 1
         u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
@@ -269,7 +279,9 @@ class HybridGuidance(Law):
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         states = rh.nlp.unpack(self._previous[0])[0]
         if rh.time_left is not None:  # rti_feedback returns it; rh_update does not
-            left = self._time_left if self._time_left is not None else rh.time_left(states[-1], rh.parameters(x, t))
+            left = self._time_left
+            if left is None:
+                left = rh.time_left(states[-1], rh.parameters(x, t, self._applied))
             self._left = float(left)
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         if self._split:  # hybrid.scheme = "rti": the next warm update's preparation
@@ -291,12 +303,13 @@ class HybridGuidance(Law):
         if capture is None or (capture.last is None and (self._left is None or self._previous is None
                                                          or self._left > CAPTURE_WITHIN * hyb.horizon)):
             return None
-        p, controls, iterations = capture.aim(self.scenario, self.rh.parameters(x, t)), None, 0
+        p, controls, iterations = capture.aim(self.scenario, self.rh.parameters(x, t, self._applied)), None, 0
         if capture.rti is not None and capture.last is not None:  # hybrid.scheme = "rti": one SQP step first
             controls = capture.rti_step(p)
             self.counters["capture_rti_steps" if controls is not None else "capture_rti_fallbacks"] += 1
         if controls is None:
-            w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0)
+            w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0,
+                               self._applied)
             controls, iterations = capture.solve(p, w0)
         self.iterations += iterations
         self._previous, self._left = None, None
@@ -353,9 +366,14 @@ class HybridGuidance(Law):
         item = self._plan.pop(0)
         if item is None:  # APF fallback, on the measured state
             self.hold = self.apf.hold
-            return self.apf(t, x)
-        u, self.hold = item
-        return np.asarray(u, float)
+            u = self.apf(t, x)
+        else:
+            u, self.hold = item
+            u = np.asarray(u, float)
+        if self._applied is not None and len(self._applied):  # the rate limit's u_{-1} of the next plan
+            relax = self.rh.relaxation
+            self._applied = u.copy() if relax is None else np.asarray(relax.from_controls(u[None, :]), float)[0]
+        return u
 
 
 def fallback_stats(rti) -> dict:

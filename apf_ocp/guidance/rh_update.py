@@ -2,6 +2,8 @@
 the hybrid's sound and thesis formulations, and the solver options they share."""
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -22,6 +24,17 @@ def solver_options(hyb) -> dict:
         return {"qpsol": hyb.qpsol, "qpsol_options": qp[hyb.qpsol]}
     # fatrop: a lower starting barrier than its default 0.1 (measured: a fifth fewer iterations, same plans)
     return {"fatrop": {"mu_init": 1e-3}}
+
+
+def slew_rate(scenario, relaxation=None) -> float | None:
+    """The RH plans' bound on the control's change [m/s^3]: ``hybrid.rate_limit`` [1/s] times the
+    control set's radius (the motorboat's accel_max; the sailboat's push disk), or None when the
+    setting is off (0) or the thrust unbounded."""
+    rate = scenario.hybrid.rate_limit
+    radius = relaxation.radius if relaxation is not None else getattr(scenario.vehicle, "accel_max", float("inf"))
+    if rate <= 0 or not math.isfinite(rate * radius):
+        return None
+    return rate * radius
 
 
 class RHUpdate:

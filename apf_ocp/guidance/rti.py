@@ -133,8 +133,8 @@ class RealTimeIteration:
         self.nlp, self.qpsol = nlp, qpsol
         nx, nw, ng = nlp.nx, nlp.nw, nlp.ng
         self.goal = ca.DM(goal)
-        if nlp.np != 2 * nx + 1:
-            raise ValueError("the real-time iteration expects p = [x_start, goal, t]")
+        if nlp.np != 2 * nx + nlp.n_prev + 1:
+            raise ValueError("the real-time iteration expects p = [x_start, goal, (u_prev,) t]")
         *self.structure, self.stage_rows = stage_rows(nlp)
         order = self.structure[0]
         self.order = order
@@ -151,14 +151,13 @@ class RealTimeIteration:
         # sailboat's preparation): the cost's and the path, island and terminal rows' only
         curved = sorted(set(range(ng)) - {r for k in range(nlp.N) for r in self.stage_rows[k][:nlp.nz]})
         hess = convex_blocks(ca.hessian(f + ca.dot(lam[curved], g[curved]), w)[0], nlp)
-        lin = ca.Function("rti_linearise", [w, p, lam], [g, ca.jacobian(g, w), ca.gradient(f, w), hess],
-                          {"cse": True} if isinstance(w, ca.SX) else {})  # the sailboat's: a quarter fewer instructions
+        lin = linearisation(w, p, lam, [g, ca.jacobian(g, w), ca.gradient(f, w), hess])
         h_sp = hess.sparsity()
         a_sp = ca.DM(lin.sparsity_out(1), 1.0)[order, :].sparsity()
         self.qp = ca.conic("rti_qp", qpsol, {"h": h_sp, "a": a_sp}, qp_options(qpsol, self.structure))
 
         wb, lgb, t = ca.MX.sym("w_bar", nw), ca.MX.sym("lam_g_bar", ng), ca.MX.sym("t")
-        p_bar = ca.vertcat(wb[nlp.x_slice(0)], self.goal, t)  # the plan's own x_0: no measurement
+        p_bar = nlp.parameter_vector(wb[nlp.x_slice(0)], self.goal, t, w=wb)  # the plan's own x_0: no measurement
         gv, jv, gf, hv = lin(wb, p_bar, lgb)
         H = hv
         lbg, ubg = ca.DM(nlp.lbg)[order], ca.DM(nlp.ubg)[order]
@@ -181,7 +180,7 @@ class RealTimeIteration:
                                     ["x", "w_bar", "lam_w_bar", "lam_g_bar"] + names, ["w", "lam_w", "lam_g"])
         # the step and its acceptance test (x, w_bar, lam_w_bar, lam_g_bar, t) -> (w, lam_w, lam_g, accept, viol, dual)
         w_new, lw_new, lg_new = self.iterate(x, wb, lwb, lgb, t)
-        viol, dual = nlp.kkt_function()(w_new, ca.vertcat(x, self.goal, t), lw_new, lg_new)
+        viol, dual = nlp.kkt_function()(w_new, nlp.parameter_vector(x, self.goal, t, w=wb), lw_new, lg_new)
         self.check = ca.Function("rti_check", [x, wb, lwb, lgb, t],
                                  [w_new, lw_new, lg_new, checked(w_new, viol, dual, RTI_PRIMAL_TOL, RTI_DUAL_TOL),
                                   viol, dual], ["x", "w_bar", "lam_w_bar", "lam_g_bar", "t"],
@@ -204,7 +203,7 @@ class RealTimeIteration:
             w, lw, lg, accept, viol, dual = self.check(x, w_bar, lam_w_bar, lam_g_bar, t)
         else:
             w, lw, lg = self.feedback(x, w_bar, lam_w_bar, lam_g_bar, *data)
-            viol, dual = kkt(w, ca.vertcat(x, self.goal, t), lw, lg)
+            viol, dual = kkt(w, nlp.parameter_vector(x, self.goal, t, w=w_bar), lw, lg)
             accept = checked(w, viol, dual, RTI_PRIMAL_TOL, RTI_DUAL_TOL)
         # the two outcomes as Functions of the same inputs, for a switch that runs only one
         xs, ts = ca.MX.sym("x", nx), ca.MX.sym("t")
@@ -213,7 +212,7 @@ class RealTimeIteration:
                                 ca.MX.sym("viol"), ca.MX.sym("dual"))
         ins = [xs, ts, ws, lws, lgs, rs, rlw, rlg, rv, rd]
         sol = full_solve(xs, ws, lws, lgs, ts)
-        fv, fd = kkt(sol["x"], ca.vertcat(xs, self.goal, ts), sol["lam_x"], sol["lam_g"])
+        fv, fd = kkt(sol["x"], nlp.parameter_vector(xs, self.goal, ts, w=ws), sol["lam_x"], sol["lam_g"])
         full = ca.Function("rti_fallback", ins, [sol["x"], sol["lam_x"], sol["lam_g"],
                                                  checked(sol["x"], fv, fd, KKT_PRIMAL_TOL, KKT_DUAL_TOL), fv, fd,
                                                  ca.MX(0)])
@@ -222,6 +221,17 @@ class RealTimeIteration:
         outs = ca.Function.conditional("rti_or_full", [full], keep)(accept, x, t, w_bar, lam_w_bar, lam_g_bar,
                                                                     w, lw, lg, viol, dual)
         return dict(zip(["x", "lam_x", "lam_g", "ok", "viol", "dual", "rti_step"], outs))
+
+
+def linearisation(w, p, lam, outs) -> ca.Function:
+    """``rti_linearise(w, p, lam_g) -> (g, dg/dw, grad f, H)``.  An SX graph without calls of other
+    Functions is rebuilt with common subexpressions eliminated (the sailboat's: a quarter fewer
+    instructions); one that calls a spline of gridded data or of an unsteady time-to-go field (2M
+    coefficients) is not: CasADi's elimination then ran for minutes."""
+    lin = ca.Function("rti_linearise", [w, p, lam], outs)
+    if isinstance(w, ca.SX) and all(lin.instruction_id(k) != ca.OP_CALL for k in range(lin.n_instructions())):
+        lin = ca.Function("rti_linearise", [w, p, lam], outs, {"cse": True})
+    return lin
 
 
 def convex_blocks(hess, nlp):

@@ -96,8 +96,9 @@ def terminal_speed(scenario) -> float:
     relaxation = vehicle.relaxation(scenario.wind) if isinstance(vehicle, Sailboat) else None
     if not ((isinstance(vehicle, Motorboat) and math.isfinite(vehicle.accel_max))
             or (isinstance(vehicle, Sailboat) and relaxation is not None)):
-        raise ScenarioError('hybrid.terminal = "time_to_go" covers the motorboat with bounded thrust and the sailboat '
-                            "in a steady wind", "hybrid.terminal", scenario.source)
+        raise ScenarioError('hybrid.terminal = "time_to_go" (the default) covers the motorboat with bounded thrust and '
+                            'the sailboat in a steady wind; set hybrid.terminal = "apf" for this vehicle',
+                            "hybrid.terminal", scenario.source)
     (ax_, ay), (bx, by) = scenario.start, scenario.goal
     d = math.hypot(bx - ax_, by - ay)
     if d <= 0:

@@ -28,22 +28,24 @@ class HybridSettings:
     in intervals of ``dt`` [s], is solved from the measured state and its first
     ``step`` seconds of control are applied; if it fails, exceeds ``max_iter`` or
     ``time_budget_s``, the APF's control is applied instead.  ``formulation``:
-    "sound" bounds the thrust (acceleration) on a fixed horizon, with the
-    cost-to-go phi_a + rho/2 |v - v_des|^2 at the horizon's end (v_des: the APF
-    direction at a speed the vehicle can still brake from, ``brake_margin`` of its
-    best deceleration); "thesis" is Listing B.8 (free step length, delta-v per
-    step bounded by ``thesis_dv_max``, terminal constraint at the APF's
-    intermediate goal).  ``current_knowledge`` is the planner's model of the
-    current.  ``gain`` caps v_des at gain * |grad phi|.  ``qpsol`` is
-    sqpmethod's QP solver; ``backend = "c"`` runs the RH update as generated C
-    (docs/codegen.md), which needs ``solver`` fatrop or sqpmethod.  ``terminal``
-    "time_to_go" (the sound formulation) replaces that cost-to-go by the time still needed
-    after the horizon, from the time-to-go field and the state's velocity, with terminal
-    constraints that the vehicle can still stop before the goal and the banks, and ends
-    with a minimum-time capture OCP to the goal at rest (apf_ocp/guidance/terminal.py,
-    capture.py, docs/time_to_go.md); ``brake_margin``,
-    ``gain`` and ``velocity_weight`` are the "apf" terminal's.  ``scheme`` "rti" takes one SQP step per
-    warm update, the full solve its fallback (guidance/rti.py; sound formulation, CasADi backend).
+    "sound" bounds the thrust (acceleration) on a fixed horizon; "thesis" is Listing B.8 (free step
+    length, delta-v per step bounded by ``thesis_dv_max``, terminal constraint at the APF's
+    intermediate goal, a cold IPOPT solve every update: ``terminal``, ``scheme`` and ``rate_limit``
+    are the sound formulation's and it ignores them).  ``current_knowledge`` is the planner's model
+    of the current.  ``terminal`` (the sound formulation's cost-to-go at the horizon's end):
+    "time_to_go" (the default) is the time still needed after the horizon, from the time-to-go field
+    and the state's velocity, with terminal constraints that the vehicle can still stop before the
+    goal and the banks, and a minimum-time capture OCP to the goal at rest as the end game
+    (guidance/terminal.py, capture.py, docs/time_to_go.md); "apf" is the thesis's Chapter 4 cost-to-go
+    phi_a + rho/2 |v - v_des|^2 (v_des: the APF direction at a speed the vehicle can still brake
+    from, ``brake_margin`` of its best deceleration, capped at ``gain`` |grad phi|; ``velocity_weight``
+    rho).  ``scheme`` "rti" (the default) takes one SQP step per warm update on a structure-exploiting
+    QP, the full solve its fallback (guidance/rti.py); "full" solves every update.  ``rate_limit``
+    [1/s] bounds how fast the planned control may change: |u_k - u_{k-1}| <= rate_limit r dt, r the
+    control set's radius (accel_max; the sailboat's push disk), u_{-1} the control applied last (a
+    full reversal takes 2 / rate_limit s); 0 is off.  ``qpsol`` is sqpmethod's QP solver;
+    ``backend = "c"`` runs the RH update as generated C (docs/codegen.md), which needs ``solver``
+    fatrop or sqpmethod.
     """
     horizon: float = 2.0
     step: float = 0.5
@@ -60,8 +62,9 @@ class HybridSettings:
     thesis_dv_max: float = 0.5
     qpsol: str = "qrqp"
     backend: str = "casadi"
-    terminal: str = "apf"
-    scheme: str = "full"
+    terminal: str = "time_to_go"
+    scheme: str = "rti"
+    rate_limit: float = 3.0
 
     def __post_init__(self):
         store(self, qpsol=choice(self.qpsol, "hybrid.qpsol", QPSOLS),
@@ -81,9 +84,8 @@ class HybridSettings:
                brake_margin=number(self.brake_margin, "hybrid.brake_margin", positive=True, hi=1.0),
                velocity_weight=number(self.velocity_weight, "hybrid.velocity_weight", nonnegative=True),
                progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
-               thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True))
-        if self.scheme == "rti" and (self.formulation, self.backend) != ("sound", "casadi"):
-            raise ScenarioError(f"rti needs formulation/backend sound/casadi, not {self.formulation}/{self.backend}", "hybrid.scheme")  # noqa: E501
+               thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True),
+               rate_limit=number(self.rate_limit, "hybrid.rate_limit", nonnegative=True, hi=1e6))
         h, d, dt = self.horizon, self.step, self.dt
         if d > h + 1e-12:
             raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")

@@ -11,7 +11,17 @@ import numpy as np
 from ..resources import thesis_file, thesis_tables
 from ..scenario.scenario_file import read_toml
 from .chapter3 import U_MAX_CASES
-from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, say, solve, thesis_scenario
+from .common import MOTORBOAT, SAILBOAT, crossing_distance, rest_to_rest_time, say, solve
+from .common import thesis_scenario as scenario_file
+
+#: the thesis's Chapter 4 law, which Tables 4.1-4.3 study: the APF terminal, a full solve every
+#: update, no rate limit (the package's default hybrid is the time-to-go one: docs/hybrid.md)
+CHAPTER_4_LAW = ("hybrid.terminal=apf", "hybrid.scheme=full", "hybrid.rate_limit=0")
+
+
+def thesis_scenario(name: str, overrides=()):
+    """A thesis file with the Chapter 4 law pinned (CHAPTER_4_LAW), then ``overrides``."""
+    return scenario_file(name, [*CHAPTER_4_LAW, *overrides])
 
 # ------------------------------------------------------------------ Table 4.1
 

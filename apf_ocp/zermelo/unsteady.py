@@ -72,8 +72,11 @@ CURRENT_SAMPLES = 17
 WINDOW = 4
 #: ... except every FULL_EVERY-th slice (the first from the steady one included), which tries all
 FULL_EVERY = 8
-#: slices kept for the interpolant (every ``stride`` steps)
-MAX_SLICES = 64
+#: slices kept for the interpolant (every ``stride`` steps).  Its coefficients are slices x cells, and
+#: every symbolic derivative of the RH NLP copies them: measured on tidal_reversal.toml (201 x 182
+#: cells), 53 slices built the default hybrid in 60 s (its Hessians 36 s), 16 in 25 s with the field
+#: solve included, the same t_f (28.755 s) and final state to 1e-4
+MAX_SLICES = 16
 #: nodes per NumPy block of a slice (bounds the temporaries: nodes x HEADINGS doubles each)
 BLOCK = 1024
 #: cells of UNREACHABLE padding round a slice (more than a foot travels: CELLS_PER_STEP)
