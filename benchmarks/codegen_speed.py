@@ -8,7 +8,13 @@
 - the APF step: the C harness's median step against the Python loop's;
 - the minimum-time OCP (N = 30): the C plan (fatrop, generated) against IPOPT in
   Python from the same start, at the same t_f; motorboat and the Table 3.1 sailboat;
-- the build: generation and compile time, and the size of the C.
+- the build: generation and compile time, and the size of the C;
+- the time-to-go hybrid with the real-time iteration (``hybrid.terminal = "time_to_go"``,
+  ``hybrid.scheme = "rti"``; issue 24) on the Table 3.1 sailboat at U_max = 5 and the motorboat with
+  an island (problems/examples/island.toml): the C harness's update (with the next update's RTI
+  preparation) and feedback (measurement to controls) against the Python law's update and feedback
+  (fatrop for the full solves in both) and today's C update (APF terminal, full fatrop solve), with
+  t_f and status of each.  ``--only default_hybrid`` runs this part alone.
 
 Every time is a median over ``--repeats`` runs (each run's own median where a run
 has many steps).  Build is timed apart from solving.
@@ -108,19 +114,55 @@ def ocp(tmp, repeats, path, label):
     return out
 
 
+DEFAULT_HYBRID = ["hybrid.terminal='time_to_go'", "hybrid.scheme='rti'", "hybrid.solver='fatrop'"]
+#: the hybrid C exported before issue 24: the APF terminal, a full fatrop solve every update, no rate limit
+TODAY_HYBRID = ["hybrid.terminal='apf'", "hybrid.scheme='full'", "hybrid.rate_limit=0", "hybrid.solver='fatrop'"]
+ISLAND = ROOT / "problems" / "examples" / "island.toml"
+
+
+def default_hybrid(tmp, repeats, path, sets, label):
+    """The time-to-go RTI hybrid in C against Python and against today's C update (module docstring)."""
+    sc = apf_ocp.load_scenario(path, sets + DEFAULT_HYBRID)
+    m, build = export(sc, "hybrid", tmp / f"default-{label}")
+    c = [codegen.run_harness(m) for _ in range(repeats)]
+    runs = [apf_ocp.solve(sc, "hybrid") for _ in range(repeats)]
+    today = apf_ocp.load_scenario(path, sets + TODAY_HYBRID)
+    m_today, _ = export(today, "hybrid", tmp / f"today-{label}")
+    c_today = [codegen.run_harness(m_today) for _ in range(repeats)]
+    first = c[0]
+    return {"build": build, "c_status": first["status"], "c_t_f": first["t_f"], "updates": first["updates"],
+            "c_update_median_us": med([r["update_median_us"] for r in c]),
+            "c_update_max_us_median": med([r["update_max_us"] for r in c]),
+            "c_feedback_median_us": med([r["feedback_median_us"] for r in c]),
+            "c_feedback_max_us_median": med([r["feedback_max_us"] for r in c]),
+            "c_counters": {k: first["counters"][k] for k in ("rti_steps", "rti_fallbacks", "capture_updates",
+                                                              "capture_failures", "cold_retries", "fallbacks")},
+            "python_status": runs[0].status, "python_t_f": runs[0].t_f,
+            "t_f_difference": abs(first["t_f"] - runs[0].t_f),
+            "python_update_median_us": med([1e6 * r.compute.per_step_median_s for r in runs]),
+            "python_feedback_median_us": med([1e6 * r.extra["feedback_median_s"] for r in runs]),
+            "today_c_status": c_today[0]["status"], "today_c_t_f": c_today[0]["t_f"],
+            "today_c_update_median_us": med([r["update_median_us"] for r in c_today]),
+            "today_c_update_max_us_median": med([r["update_max_us"] for r in c_today])}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--only", choices=("default_hybrid",), default=None, help="run one part only")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         out = {"environment": {"python": sys.version.split()[0], "casadi": ca.__version__,
                                "machine": platform.machine(), "processor": platform.processor()},
-               "repeats": args.repeats,
-               "hybrid_motorboat_u5": hybrid(tmp, args.repeats), "apf_motorboat": apf(tmp, args.repeats),
-               "ocp_motorboat": ocp(tmp, args.repeats, MOTORBOAT, "motorboat"),
-               "ocp_sailboat_table_3_1": ocp(tmp, args.repeats, SAILBOAT, "sailboat")}
+               "repeats": args.repeats}
+        if args.only is None:
+            out.update({"hybrid_motorboat_u5": hybrid(tmp, args.repeats), "apf_motorboat": apf(tmp, args.repeats),
+                        "ocp_motorboat": ocp(tmp, args.repeats, MOTORBOAT, "motorboat"),
+                        "ocp_sailboat_table_3_1": ocp(tmp, args.repeats, SAILBOAT, "sailboat")})
+        out["default_hybrid_sailboat_u5"] = default_hybrid(tmp, args.repeats, SAILBOAT, ["stream.u_max=5"], "sailboat")
+        out["default_hybrid_island"] = default_hybrid(tmp, args.repeats, ISLAND, [], "island")
     text = json.dumps(out, indent=1)
     if args.json:
         Path(args.json).write_text(text + "\n")

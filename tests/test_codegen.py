@@ -101,8 +101,9 @@ def test_hybrid_harness_fatrop_captures_the_goal_as_python(out, u_max):
 
 @pytest.mark.parametrize("qpsol", ["qrqp", "daqp"])
 def test_sqpmethod_export_links_only_libc_and_libm_and_captures_the_goal(out, qpsol):
-    """qrqp is generated C; daqp is linked statically from the casadi wheel."""
-    sc = apf_ocp.load_scenario(MOTORBOAT, [f"hybrid.qpsol='{qpsol}'"])
+    """qrqp is generated C; daqp is linked statically from the casadi wheel (the full scheme with the
+    APF terminal: the RTI's QP is HPIPM and the time-to-go capture OCP fatrop, both shared libraries)."""
+    sc = apf_ocp.load_scenario(MOTORBOAT, [f"hybrid.qpsol='{qpsol}'", "hybrid.scheme='full'", "hybrid.terminal='apf'"])
     manifest, c = harness(sc, "hybrid", out / f"hybrid-sqp-{qpsol}", solver="sqpmethod", qpsol=qpsol)
     libs = codegen.linked_libraries(manifest.binary)
     allowed = ("libc.so", "libm.so", "libgcc_s.so", "ld-linux")
@@ -170,16 +171,6 @@ def test_backend_c_needs_a_generated_solver():
         apf_ocp.solve(sc, "hybrid", backend="c")           # ipopt
     with pytest.raises(apf_ocp.ScenarioError, match="hybrid.backend"):
         apf_ocp.solve(sc, "hybrid", backend="fortran")
-
-
-def test_export_refuses_the_time_to_go_terminal(tmp_path):
-    """Its end game is a second NLP (the capture OCP) that the C runtime does not run:
-    exporting it would give C that steers differently from Python."""
-    sc = apf_ocp.load_scenario(MOTORBOAT, ["hybrid.terminal='time_to_go'", "hybrid.solver='fatrop'"])
-    with pytest.raises(apf_ocp.ScenarioError) as err:
-        codegen.generate(sc, "hybrid", tmp_path / "ttg")
-    assert err.value.key == "hybrid.terminal"
-    assert not (tmp_path / "ttg").exists() or not any((tmp_path / "ttg").iterdir())
 
 
 # ------------------------------------------------------------------ manifest and reuse
@@ -272,7 +263,11 @@ def test_codegen_cli_run_prints_the_harness_json(tmp_path):
 def test_exports_only_what_a_method_needs():
     sc = apf_ocp.load_scenario(MOTORBOAT)
     assert list(export(sc, "apf").law) == ["apf_law"]
-    assert list(export(sc, "hybrid").law) == ["rh_update", "apf_law"]
+    full = ["hybrid.scheme='full'", "hybrid.terminal='apf'"]
+    assert list(export(apf_ocp.load_scenario(MOTORBOAT, full + ["hybrid.rate_limit=0"]), "hybrid").law) == [
+        "rh_update", "apf_law"]
+    limited = export(apf_ocp.load_scenario(MOTORBOAT, full + ["hybrid.rate_limit=3"]), "hybrid")
+    assert list(limited.law) == ["rh_update", "apf_law", "applied_control"]  # the rate limit's u_{-1}
     assert set(export(sc, "ocp").plant) == {"plant_step_path", "plant_step", "plant_velocity", "plant_limits"}
 
 

@@ -351,6 +351,12 @@ def valid_doc(draw):
         "velocity_weight": num(0.0, 5.0), "progress_weight": num(0.0, 5.0), "thesis_dv_max": num(0.05, 2.0)}, p=0.3))
     if solvers["hybrid"]:
         hybrid["solver"] = solvers["hybrid"]
+    # the default terminal (time_to_go) builds a field and a capture OCP per file: a quarter of the
+    # files keep it, so the 500 stay within minutes.  Not with fatrop: on an ill-conditioned
+    # time-to-go NLP (jacobian entries 1e6) fatrop 1.1.8 loops inside one iteration, whatever its
+    # max_iter (docs/hybrid.md, limits observed), and the run never returns
+    if solvers["hybrid"] == "fatrop" or draw(st.floats(0, 1)) < 0.75:
+        hybrid["terminal"] = "apf"
     doc["hybrid"] = hybrid
     return doc, method
 

@@ -44,10 +44,15 @@ TIGHT = 1e-6                    # slack on the thrust-norm path constraint (IPOP
 _CACHE: dict = {}
 
 
+#: this file studies the thesis's Chapter 4 law (the package's default hybrid: test_time_to_go.py,
+#: test_rate_limit.py, test_terminal_islands.py)
+CHAPTER_4 = ("hybrid.terminal='apf'", "hybrid.scheme='full'", "hybrid.rate_limit=0")
+
+
 def run(path, overrides, method="hybrid"):
     key = (str(path), tuple(overrides), method)
     if key not in _CACHE:
-        sc = apf_ocp.load_scenario(path, list(overrides))
+        sc = apf_ocp.load_scenario(path, [*CHAPTER_4, *overrides])
         _CACHE[key] = (sc, apf_ocp.solve(sc, method))
     return _CACHE[key]
 
@@ -220,7 +225,7 @@ def test_horizon_beyond_the_minimum_time_plans_to_the_goal_at_rest():
     """h = 40 s > 2 sqrt(|AB|) = 28.6 s: the cost-to-go phi_a + rho/2 |v - v_des|^2 is zero
     only at B at rest (v_des(B) ~ 0), and B is reachable at rest within h, so the optimum
     plan ends there (like the OCP, whose t_f is below h)."""
-    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=0", "hybrid.horizon=40", "hybrid.dt=0.5",
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, [*CHAPTER_4, "stream.u_max=0", "hybrid.horizon=40", "hybrid.dt=0.5",
                                                 "hybrid.step=0.5"])
     assert 40.0 > min_time(L_AB)
     rh = SoundRH(sc)
@@ -319,7 +324,7 @@ def test_a_failed_warm_update_is_solved_again_cold():
     """Every warm RH solve is made to fail: each is retried cold (cold_retries), so no update
     falls back to the APF and the run is the cold-started one's."""
     from apf_ocp.guidance.hybrid import run_hybrid
-    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml")
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", list(CHAPTER_4))
     inner = SoundRH(sc).function
 
     def warm_fails(x, w, lam_w, lam_g, warm, t):

@@ -21,8 +21,13 @@ from apf_ocp.model.transcription import MultipleShooting
 from conftest import MOTORBOAT_TOML, SAILBOAT_TOML
 
 
+#: the update Function's mechanics on the Chapter 4 law (its w has no carried control): the default
+#: law's rate limit and terminal are tested in test_rate_limit.py and test_time_to_go.py
+CHAPTER_4 = ("hybrid.terminal='apf'", "hybrid.scheme='full'", "hybrid.rate_limit=0")
+
+
 def motor(*overrides):
-    return apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=5", *overrides])
+    return apf_ocp.load_scenario(MOTORBOAT_TOML, [*CHAPTER_4, "stream.u_max=5", *overrides])
 
 
 # ------------------------------------------------------------------ the stage API
@@ -287,7 +292,7 @@ TABLE_3_1 = (SAILBOAT_TOML, MOTORBOAT_TOML)
 
 
 def time_to_go(path, *overrides):
-    return apf_ocp.load_scenario(path, ["hybrid.terminal='time_to_go'", "stream.u_max=5", *overrides])
+    return apf_ocp.load_scenario(path, [*CHAPTER_4, "hybrid.terminal='time_to_go'", "stream.u_max=5", *overrides])
 
 
 def test_the_rti_qp_has_hpipms_stage_structure_and_its_step_matches_a_full_warm_solve():

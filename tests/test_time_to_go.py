@@ -310,7 +310,7 @@ def test_the_capture_ocp_ends_on_the_finish_line_and_its_steps_fill_one_hybrid_s
     T/N) and no more than the plan; its plan re-simulated with those intervals is its states."""
     from apf_ocp.guidance.capture import CROSSING_SPEED, finish_line
     from apf_ocp.guidance.hybrid import SoundRH
-    sc = apf_ocp.load_scenario(SAILBOAT, ["stream.u_max=5", "hybrid.terminal='time_to_go'"])
+    sc = apf_ocp.load_scenario(SAILBOAT, ["stream.u_max=5", "hybrid.terminal='time_to_go'", "hybrid.rate_limit=0"])
     rh = SoundRH(sc)
     x, t = np.array([117.0, 192.0, 1.0, 4.0]), 14.0
     plan = rh.nlp.unpack(rh.function(x, np.zeros(rh.nlp.nw), np.zeros(rh.nlp.nw), np.zeros(rh.nlp.ng), 0, t)[2])
@@ -348,7 +348,8 @@ def test_a_failed_capture_hands_back_to_the_fixed_horizon_nlp(monkeypatch):
     still captures the motorboat; each update is counted once (updates = compute.steps)."""
     from apf_ocp.guidance import capture
     monkeypatch.setattr(capture.Capture, "solve", lambda self, p, w0: (None, 3))
-    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml", ["hybrid.terminal='time_to_go'"])
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml",
+                               ["hybrid.terminal='time_to_go'", "hybrid.scheme='full'", "hybrid.rate_limit=0"])
     r = apf_ocp.solve(sc, "hybrid")
     c = r.counters
     assert c["capture_failures"] > 0 and c["capture_updates"] == 0

@@ -13,6 +13,7 @@ import pytest
 
 import apf_ocp
 from apf_ocp.errors import ScenarioError
+from apf_ocp.guidance.rti import RTI_PRIMAL_TOL
 from apf_ocp.guidance.terminal import terminal_speed
 from apf_ocp.world.vehicles import HeadingBoat
 from apf_ocp.zermelo.field import cached_time_to_go, time_to_go
@@ -182,7 +183,11 @@ def test_the_hybrid_on_the_unsteady_time_to_go_terminal_is_within_10_percent_of_
     r = apf_ocp.solve(sc, "hybrid")
     assert ocp.status == "converged" and r.status == "converged", (ocp.status, r.status, r.message)
     assert r.t_f <= 1.10 * ocp.t_f, (r.t_f, ocp.t_f)
-    assert r.counters["past_field_span"] == 0 and not r.warnings  # the field covers every plan's end
+    assert r.counters["past_field_span"] == 0  # the field covers every plan's end
+    # an accepted RTI step may leave RTI_PRIMAL_TOL on the thrust row |a|^2 - a_max^2 (here 0.1 m^2/s^4),
+    # which the plant clips: that is the only warning
+    assert all(w.startswith("the plant limited the commanded control") for w in r.warnings), r.warnings
+    assert r.counters["max_command_ratio"] <= math.sqrt(1 + RTI_PRIMAL_TOL)
 
 
 def test_plans_that_end_past_the_fields_time_axis_are_counted_and_warned(monkeypatch, tmp_path):

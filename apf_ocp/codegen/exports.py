@@ -4,8 +4,11 @@ An :class:`Export` has two sets of Functions, generated to two C files:
 
 - ``law``: what runs on the vehicle's computer (the guidance law's step; for
   the hybrid the RH update Function, with the warm-start shift, the solve and
-  the KKT check inside, and the APF law for the fallback; for the OCP the
-  minimum-time solve from a start);
+  the KKT check inside, and the APF law for the fallback; with ``hybrid.scheme =
+  "rti"`` also the RTI's preparation and feedback, with the time-to-go terminal
+  ``time_left`` and the capture OCP's update (capture_export.py), with
+  ``hybrid.rate_limit`` the applied control's map; for the OCP the minimum-time
+  solve from a start);
 - ``plant``: the true plant's step, ground velocity and limits, for the
   closed-loop harness (``main.c``) only.
 
@@ -30,6 +33,7 @@ from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, solve_problem, strat
 from ..ocp.initial_guess import detour_guesses, guesses
 from ..sim.simulate import LIMIT_TOL, MAX_STEPS, initial_state
 from ..sim.contact import BANK_TOL
+from .capture_export import applied_control_function, capture_update_function, time_left_function
 
 METHODS = ("apf", "continuous", "hybrid", "ocp")
 METHOD_IDS = {name: i for i, name in enumerate(METHODS)}
@@ -134,10 +138,6 @@ def _hybrid(scenario, plant, out, solver, qpsol):
     if hyb.formulation != "sound":
         raise ScenarioError('code generation exports the "sound" formulation (the thesis one cold-starts IPOPT '
                             "every step, which is what it studies)", "hybrid.formulation", scenario.source)
-    if hyb.terminal != "apf":
-        raise ScenarioError('code generation exports the "apf" terminal: the "time_to_go" one ends with a second '
-                            "NLP, the capture OCP (apf_ocp/guidance/capture.py), that the C runtime does not run",
-                            "hybrid.terminal", scenario.source)
     sc = scenario.replace(hybrid=replace(hyb, solver=solver, qpsol=qpsol, backend="casadi"))
     law = HybridGuidance(sc)
     rh = law.rh
@@ -152,6 +152,29 @@ def _hybrid(scenario, plant, out, solver, qpsol):
     out.libraries = _solver_libraries(solver, qpsol)
     out.notes["rh_nlp"] = {"nw": rh.nlp.nw, "ng": rh.nlp.ng, "nodes": rh.nlp.N, "solver": solver,
                            "qpsol": qpsol if solver == "sqpmethod" else None}
+    if rh.rti is not None:  # hybrid.scheme = "rti": one SQP step on rti.qpsol per warm update
+        out.law["rti_prepare"] = renamed(rh.rti_prepare, "rti_prepare")    # right after a plan
+        out.law["rti_feedback"] = renamed(rh.rti_feedback, "rti_feedback")  # at the next measurement
+        prepared = rh.rti.prepare
+        out.constants.update(RTI=1, RTI_NH=prepared.sparsity_out(0).nnz(), RTI_NA=prepared.sparsity_out(2).nnz())
+        out.notes["rh_nlp"]["rti_qpsol"] = rh.rti.qpsol
+        if rh.rti.qpsol == "hpipm":  # generated C calling libhpipm (patched: codegen/c_patches.py)
+            out.libraries = tuple(lib for lib in out.libraries if lib != "blasfeo") + ("hpipm", "blasfeo")
+        elif rh.rti.qpsol != qpsol:
+            out.libraries += _solver_libraries("sqpmethod", rh.rti.qpsol)
+    if rh.capture is not None:  # hybrid.terminal = "time_to_go": the end game (codegen/capture_export.py)
+        out.law["time_left"] = time_left_function(rh)
+        out.law["capture_update"] = capture_update_function(sc, rh)
+        cap = rh.capture.nlp
+        out.constants.update(CAPTURE=1, CAPTURE_NW=cap.nw, CAPTURE_NODES=cap.N,
+                             CAPTURE_WITHIN_S=rh.capture.within)
+        if "fatrop" not in out.libraries:
+            out.libraries = ("fatrop",) + tuple(lib for lib in out.libraries if lib != "blasfeo") + ("blasfeo",)
+        out.notes["capture_nlp"] = {"nw": cap.nw, "ng": cap.ng, "nodes": cap.N, "solver": "fatrop"}
+    n_prev = getattr(rh.nlp, "n_prev", 0)
+    if n_prev:  # hybrid.rate_limit: the control applied last is the next plan's u_{-1}, in the NLP's controls
+        out.law["applied_control"] = applied_control_function(rh)
+        out.constants.update(N_PREV=n_prev, PREV_START=rh.nlp.previous_slice(hyb.applied).start)
 
 
 def _solver_libraries(solver, qpsol) -> tuple:

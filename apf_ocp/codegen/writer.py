@@ -11,12 +11,14 @@ from ..sim.results import write_text_atomic
 from ..version import __version__
 from .toolchain import library_flag
 from .exports import Export, renamed
+from .c_patches import patch_file
 from .manifest import TEMPLATES
 
 #: every macro the runtime and the harness read, with the value of a method that has none
 DEFAULTS = {"NW": 1, "NG": 1, "APPLIED": 1, "NODES": 1, "SPLIT": 1, "APF_NMEM": 1, "APF_NFLAGS": 1,
             "APF_DT": 0.0, "ACCEL_LIMIT": -1.0, "TIME_BUDGET_S": 0.0, "FALLBACK_STEPS": 1, "HYBRID_DT": 0.0,
-            "HYBRID_STEP": 0.0, "KKT_PRIMAL_TOL": 0.0, "KKT_DUAL_TOL": 0.0}
+            "HYBRID_STEP": 0.0, "KKT_PRIMAL_TOL": 0.0, "KKT_DUAL_TOL": 0.0, "RTI": 0, "RTI_NH": 1, "RTI_NA": 1, "CAPTURE": 0, "CAPTURE_NW": 1,
+            "CAPTURE_NODES": 1, "CAPTURE_WITHIN_S": 0.0, "N_PREV": 0, "PREV_START": 0}
 ARRAY_DEFAULTS = {"APF_MEMORY0": [0.0], "W0": [0.0]}
 
 
@@ -122,6 +124,7 @@ def write(export: Export, name: str, out_dir: Path, meta: dict, casadi_dir: str)
     """Write every file of the export into ``out_dir``; returns {file: bytes} and the signatures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     signatures = generate_functions(export.law, name, "law", out_dir)
+    patch_file(out_dir / f"{name}_law.c")  # CasADi's generated C: HPIPM's unset options and mallocs, fatrop's callbacks
     signatures.update(generate_functions(export.plant, name, "plant", out_dir))
     values = {"NAME": name, "UNAME": name.upper(), "VERSION": __version__, **meta}
     texts = {f"{name}_config.h": config_header(export, name), f"{name}.h": fill("api.h", values),

@@ -29,12 +29,18 @@ import numpy as np
 
 from ..model.transcription import MultipleShooting
 from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
+from .terminal import stopping_time
 from .rti import RTI_DUAL_TOL, RTI_PRIMAL_TOL, RealTimeIteration, rti_qpsol, stage_spans
 
 #: switch to the capture OCP when the plan's time left after its horizon is at most this many horizons
 CAPTURE_WITHIN = 1.0
 #: the capture OCP's final time is at most this many horizons
 CAPTURE_T_MAX = 3.0
+#: the capture's spans (CAPTURE_WITHIN, CAPTURE_T_MAX) grow with the vehicle's stopping time from its
+#: terminal field's speed V, V / a- (a- its deceleration along the start-goal line), beyond this many
+#: horizons: 5.4 and 4.2 horizons for the thesis motorboat and the Table 3.1 sailboat (unchanged), 11.9
+#: for the 0.4 m/s^2 motorboat of tidal_strait.toml, whose 6 s capture could not stop it from 3.6 m/s
+CAPTURE_STOP_HORIZONS = 6.0
 #: under ``finish = "line"`` the capture plan ends on the line moving onto it at this fraction of speed_tol
 CROSSING_SPEED = 0.25
 
@@ -54,6 +60,12 @@ def finish_line(scenario) -> float | None:
     return scenario.goal[1] - towards_goal(scenario) * mission.finish_tol
 
 
+def capture_scale(scenario) -> float:
+    """k >= 1 [-]: the capture engages within k CAPTURE_WITHIN horizons, k = V / (a- CAPTURE_STOP_HORIZONS h)
+    where that exceeds 1 (:func:`stopping_time`)."""
+    return max(1.0, stopping_time(scenario) / (CAPTURE_STOP_HORIZONS * scenario.hybrid.horizon))
+
+
 class Capture:
     """The capture OCP (module docstring) over the fixed-horizon NLP's model ``step``."""
 
@@ -62,6 +74,11 @@ class Capture:
         tic = time.perf_counter()
         hyb = scenario.hybrid
         self.hyb, self.relaxation = hyb, relaxation
+        scale = capture_scale(scenario)
+        #: the capture engages once the plan's time left after its horizon is at most this [s]
+        self.within, self.t_max = CAPTURE_WITHIN * scale * hyb.horizon, CAPTURE_T_MAX * hyb.horizon
+        if scale > 1:  # a boat that takes many horizons to stop: its capture may need that long
+            self.t_max = max(CAPTURE_T_MAX * scale * hyb.horizon, stopping_time(scenario) + hyb.horizon)
         lbx, ubx = list(lbx), list(ubx)
         line = finish_line(scenario)
         if line is not None:  # the plant ends the run there: no plan may pass the line and come back
@@ -71,7 +88,7 @@ class Capture:
                 lbx[1] = max(lbx[1], line)
         self.nlp = MultipleShooting(step, nx, nu, hyb.nodes, lbu=lbu, ubu=ubu, path=path, lbx=lbx, ubx=ubx,
                                     state_path=state_path, terminal="fixed", t_min=hyb.dt,
-                                    t_max=CAPTURE_T_MAX * hyb.horizon, solver="ipopt",
+                                    t_max=self.t_max, solver="ipopt",
                                     solver_options={"ipopt": {"max_wall_time": hyb.time_budget_s}},
                                     max_iter=hyb.max_iter, tol=1e-6, terminal_map=terminal_map,
                                     rate_limit=rate_limit)
@@ -98,7 +115,7 @@ class Capture:
         states, controls, _ = plan_nlp.unpack(plan_w)
         states = states.copy()
         states[0] = x
-        T = min(self.hyb.horizon + max(time_left, 0.0), CAPTURE_T_MAX * self.hyb.horizon)
+        T = min(self.hyb.horizon + max(time_left, 0.0), self.t_max)
         return self.nlp.pack(states, controls, T, previous)
 
     @staticmethod

@@ -56,12 +56,15 @@ from ..sim.simulate import MAX_STEPS, Law, run_law
 from ..model.transcription import MultipleShooting
 from ..world.vehicles import Sailboat
 from .apf import APFGuidance
-from .capture import CAPTURE_WITHIN, Capture
+from .capture import Capture
 from .rh_update import RHUpdate, slew_rate, solver_options
 from .rti import RealTimeIteration, rti_qpsol
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 from .thesis_rh import ThesisRH
 
+#: a failed RH update tries the capture OCP instead of the APF when the last plan's time left after its
+#: horizon was at most this many of the capture's longest plan (its solve then fails fast when too far)
+RESCUE_WITHIN = 2.0
 #: the most APF steps one fallback may take (hybrid.step / apf.dt)
 MAX_FALLBACK_STEPS = 1e5
 
@@ -219,7 +222,7 @@ class HybridGuidance(Law):
             self.rh.function = functions["rh_update"]
         self.build_s = time.perf_counter() - tic
         self.counters = {"updates": 0, "fallback_steps": 0, "nlp_failures": 0, "over_budget": 0,
-                         "cold_retries": 0, "capture_updates": 0, "capture_failures": 0}
+                         "cold_retries": 0, "capture_updates": 0, "capture_failures": 0, "capture_rescues": 0}
         if getattr(self.rh, "field_until", None) is not None:  # plans that end past the field's time axis
             self.counters["past_field_span"] = 0
         if self.rh.rti is not None:  # what the real-time iteration did: steps taken, full solves instead
@@ -270,7 +273,8 @@ class HybridGuidance(Law):
             u, dt, w, lam_w, lam_g, ok = self._solve(x, args, warm, t)
         if not ok:
             self.counters["nlp_failures"] += 1
-            return self._fallback()
+            rescue = self._capture(t, x, tic, rescue=True)  # near the end its terminal rows may no longer hold
+            return rescue if rescue is not None else self._fallback()
         if time.perf_counter() - tic > hyb.time_budget_s:
             self.counters["over_budget"] += 1
             return self._fallback()
@@ -295,13 +299,21 @@ class HybridGuidance(Law):
         self.counters["fallback_steps"] += 1
         return [None] * max(1, int(round(self.scenario.hybrid.step / self.scenario.apf.dt)))
 
-    def _capture(self, t, x, tic):
+    def _capture(self, t, x, tic, rescue=False):
         """The capture OCP's controls (apf_ocp/guidance/capture.py) once the last plan left at
-        most CAPTURE_WITHIN horizons after its end, else None (the fixed-horizon NLP steers,
-        cold: the law has left its plan)."""
+        most ``capture.within`` [s] after its end, or (``rescue``: the RH NLP just failed) once the
+        last successful plan's time left fits in the capture's span, else None (the fixed-horizon
+        NLP steers, cold: the law has left its plan)."""
         capture, hyb = self.rh.capture, self.scenario.hybrid
-        if capture is None or (capture.last is None and (self._left is None or self._previous is None
-                                                         or self._left > CAPTURE_WITHIN * hyb.horizon)):
+        if capture is None:
+            return None
+        if rescue:  # the RH NLP failed: its braking rows may no longer hold from here, the capture's may
+            if capture.last is not None or self._left is None or self._left > RESCUE_WITHIN * capture.t_max:
+                return None
+            self.counters["capture_rescues"] += 1
+            if self._previous is None:
+                self._previous = (self.rh.first_guess(x, t, self._applied), None, None)
+        elif capture.last is None and (self._left is None or self._previous is None or self._left > capture.within):
             return None
         p, controls, iterations = capture.aim(self.scenario, self.rh.parameters(x, t, self._applied)), None, 0
         if capture.rti is not None and capture.last is not None:  # hybrid.scheme = "rti": one SQP step first
@@ -312,7 +324,7 @@ class HybridGuidance(Law):
                                self._applied)
             controls, iterations = capture.solve(p, w0)
         self.iterations += iterations
-        self._previous, self._left = None, None
+        self._previous, self._left = None, (self._left if rescue else None)  # a rescue may be tried again
         if controls is None:
             self.counters["capture_failures"] += 1
             return None
@@ -347,7 +359,7 @@ class HybridGuidance(Law):
             u = dt = w = lam_w = lam_g = None
             ok = False
         if not stepped:
-            stats = self.rh.solver_stats(warm) if function is self.rh.function else fallback_stats(self.rh.rti)
+            stats = self.rh.solver_stats(warm) if function is self.rh.function else self.rh.rti.fallback_stats()
             self.iterations += int(stats.get("iter_count", 0))
         return u, dt, w, lam_w, lam_g, ok
 
@@ -374,14 +386,6 @@ class HybridGuidance(Law):
             relax = self.rh.relaxation
             self._applied = u.copy() if relax is None else np.asarray(relax.from_controls(u[None, :]), float)[0]
         return u
-
-
-def fallback_stats(rti) -> dict:
-    """The stats of the RTI's fallback solve from its last call (empty before one)."""
-    try:
-        return rti.fallback.stats()
-    except RuntimeError:
-        return {}
 
 
 def run_hybrid(scenario, progress=None, functions=None, **options):

@@ -186,6 +186,13 @@ class RealTimeIteration:
                                   viol, dual], ["x", "w_bar", "lam_w_bar", "lam_g_bar", "t"],
                                  ["w", "lam_w", "lam_g", "accept", "primal_violation", "dual_residual"])
 
+    def fallback_stats(self) -> dict:
+        """The stats of the fallback's full solve from its last call (empty before one)."""
+        try:
+            return self.fallback.stats()
+        except RuntimeError:
+            return {}
+
     def iterate(self, x, w_bar, lam_w_bar, lam_g_bar, t):
         """One RTI step (CasADi symbols or numbers): (w, lam_w, lam_g)."""
         return self.feedback(x, w_bar, lam_w_bar, lam_g_bar, *self.prepare(w_bar, lam_g_bar, t))

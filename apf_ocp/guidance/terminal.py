@@ -29,9 +29,11 @@ formulation's, and the constraints that come with it.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
+import numpy as np
 
 from ..errors import ScenarioError
 from ..zermelo.field import cached_time_to_go
@@ -48,6 +50,11 @@ GOAL_BLEND = 3.0
 #: the distance to the goal is sqrt(|g - r|^2 + (GOAL_SMOOTHING cells)^2): the cost's square root
 #: of it would otherwise have an infinite slope at the goal, where a plan that reaches it ends
 GOAL_SMOOTHING = 0.1
+#: the island rows (:func:`island_stop_row`) apply when the vehicle's stopping time exceeds this many horizons
+ISLAND_STOP_HORIZONS = 6.0
+#: island and unreachable nodes are filled for the terminal's spline as T on the nearest reachable node
+#: plus this many times the travel time at the field's speed (:func:`filled_field`)
+FILL_SLOPE = 2.0
 
 
 def braking_speed(scenario, model, r, rdot, goal, relaxation=None, t=0.0):
@@ -110,6 +117,51 @@ def terminal_speed(scenario) -> float:
     return TERMINAL_SPEED_FACTOR * math.sqrt(2 * d * up * down / (up + down))
 
 
+def filled_field(field):
+    """``field`` with its unreachable nodes (islands; ``inf``) filled for the terminal's spline: T of
+    the nearest reachable node (4-neighbour steps) plus FILL_SLOPE times the travel time at the field's
+    speed, so that T rises steadily into an island.  The field's own spline caps them at 1.5 times
+    the largest time instead, a cliff that the cubic B-spline rings about for a few cells: next to
+    the islands of tidal_strait.toml its gradient gave a closing speed of 13.4 m/s for a boat at
+    9.1 m/s and headings 60 degrees apart 0.7 m apart, so the braking rows held nowhere there and
+    the NLP was infeasible.  A field with no unreachable node is returned as it is."""
+    values = np.asarray(field.values, float)
+    if np.all(np.isfinite(values)):
+        return field
+    out = values.copy()
+    rows = np.flatnonzero(np.any(~np.isfinite(values), axis=tuple(range(values.ndim - 2)) + (-1,)))
+    cols = np.flatnonzero(np.any(~np.isfinite(values), axis=tuple(range(values.ndim - 1))))
+    box = (..., slice(max(rows[0] - 1, 0), rows[-1] + 2), slice(max(cols[0] - 1, 0), cols[-1] + 2))
+    T = out[box]  # the blocked nodes and their neighbours only (a view: filled in place below)
+    blocked = ~np.isfinite(T)
+    costs = (FILL_SLOPE * float(field.x[1] - field.x[0]) / field.speed,
+             FILL_SLOPE * float(field.y[1] - field.y[0]) / field.speed)
+    for _ in range(T.shape[-1] + T.shape[-2]):
+        new = T.copy()
+        for axis, cost in ((-1, costs[0]), (-2, costs[1])):
+            for shift in (1, -1):
+                moved = np.roll(T, shift, axis=axis) + cost
+                edge = [slice(None)] * T.ndim
+                edge[axis] = 0 if shift == 1 else -1  # np.roll wraps: the far edge is no neighbour
+                moved[tuple(edge)] = np.inf
+                new = np.where(blocked, np.minimum(new, moved), new)
+        if np.array_equal(new, T):
+            break
+        T[...] = new
+    return dataclasses.replace(field, values=out, _cache={})
+
+
+def stopping_time(scenario) -> float:
+    """V / a- [s]: the time to stop from the terminal field's speed V at the deceleration a- along the
+    start-goal line."""
+    vehicle = scenario.vehicle
+    relaxation = vehicle.relaxation(scenario.wind) if vehicle.sails else None
+    (ax_, ay), (bx, by) = scenario.start, scenario.goal
+    d = math.hypot(bx - ax_, by - ay)
+    brake = float(vehicle.line_accel(ca.DM([(bx - ax_) / d, (by - ay) / d]), relaxation, floor=0.0)[1])
+    return terminal_speed(scenario) / brake
+
+
 class TimeToGoTerms:
     """The terminal state's distance, closing speed and heading from the field (SX).  The
     cost and the constraints share one instance, so the NLP evaluates the field once."""
@@ -118,8 +170,8 @@ class TimeToGoTerms:
         hyb = scenario.hybrid
         self.scenario, self.planner, self.relaxation, self.nx = scenario, planner, relaxation, planner.nx
         # T(r, t) in a current that changes in time (the field is then unsteady)
-        self.field = cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale, speed=terminal_speed(scenario),
-                                       unsteady=True)
+        self.field = filled_field(cached_time_to_go(scenario, knowledge_scale=hyb.knowledge_scale,
+                                                    speed=terminal_speed(scenario), unsteady=True))
         self.cell = float(self.field.x[1] - self.field.x[0])
         (ax_, ay), (bx, by) = scenario.start, scenario.goal
         self.approach = ca.DM([bx - ax_, by - ay]) / math.hypot(bx - ax_, by - ay)
@@ -185,11 +237,33 @@ def terminal_cost(scenario, planner, relaxation=None, terms=None):
     return cost
 
 
+def island_stop_row(scenario, island, r, v, relaxation=None):
+    """v_n |v_n| - 2 eta a_n (c - m) <= 0 (SX): the ground velocity's approach to ``island``, v_n =
+    -v . n (n the outward normal of its level set at r), can still be stopped at TIME_TO_GO_BRAKE (eta)
+    of the best deceleration a_n along -n before the shore grown by ``island_margin`` m (c the island's
+    clearance, a lower bound of the distance [m]).  The bank rows' analogue: the 2 s horizon sees a
+    shore only once it is within reach, while a fast boat of little thrust (0.4 m/s^2 at 10 m/s turns
+    on a 250 m radius) must start to turn long before (tidal_strait.toml).  A velocity along the shore
+    is not restricted; one aimed past the island is (its normal part): conservative.  Measured: a row
+    on the part of v aimed into the island's cone alone kept the boat just as fast and failed the same way."""
+    A, c0 = ca.DM(island.matrix), ca.DM(island.center)
+    outward = ca.mtimes(A.T, ca.mtimes(A, r - c0))
+    normal = outward / ca.sqrt(ca.sumsqr(outward) + 1e-12)
+    approach = -ca.dot(v, normal)
+    a = scenario.vehicle.braking_accel(-normal, relaxation) * TIME_TO_GO_BRAKE
+    gap = island.clearance(r) - scenario.mission.island_margin
+    return approach * ca.sqrt(approach ** 2 + 1e-4) - 2 * a * gap
+
+
 def terminal_constraints(scenario, planner, relaxation=None, terms=None):
     """``g(x_N, p) <= 0`` for the time-to-go terminal (module docstring), else None."""
     if scenario.hybrid.terminal != "time_to_go":
         return None
     terms = terms or TimeToGoTerms(scenario, planner, relaxation)
+    # the island rows for a boat that takes more than ISLAND_STOP_HORIZONS horizons to stop from the field's
+    # speed (tidal_strait.toml: 11.9); on island.toml (5.4) they cost 12% of t_f, and the horizon sees enough
+    slow = stopping_time(scenario) > ISLAND_STOP_HORIZONS * scenario.hybrid.horizon
+    islands = scenario.islands if slow else ()
 
     def g(xN, p):
         q = terms(xN, p)
@@ -203,5 +277,7 @@ def terminal_constraints(scenario, planner, relaxation=None, terms=None):
             north, south = (scenario.vehicle.braking_accel(ca.DM(e), relaxation) * TIME_TO_GO_BRAKE
                             for e in ([0.0, 1.0], [0.0, -1.0]))
             rows += [vy - 2 * north * (scenario.width - r[1]), -vy - 2 * south * r[1]]
+        for island in islands:                                   # ... and before each island's shore
+            rows.append(island_stop_row(scenario, island, r, v, relaxation))
         return ca.vertcat(*rows)
     return g

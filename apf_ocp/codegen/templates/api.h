@@ -46,8 +46,13 @@ typedef struct {
     long saturated;         /* APF / continuous steps whose command was clipped */
     long threshold_holds;   /* APF steps inside the control threshold */
     long stalls, oscillations, escape_steps, sail_solved, sail_fallback;
+    long rti_steps;         /* hybrid.scheme = "rti": warm updates whose one SQP step was accepted */
+    long rti_fallbacks;     /* ... and those that ran the full solve instead */
+    long capture_updates;   /* time-to-go terminal: end-game updates by the capture OCP */
+    long capture_failures;  /* capture solves that failed their KKT check (the RH update ran instead) */
     int replanned;          /* 1 when the last step ran an update */
-    double last_update_s;   /* wall time of the last update [s] */
+    double last_update_s;   /* wall time of the last update [s], with the next one's RTI preparation */
+    double last_feedback_s; /* ... from its call to its controls: without that preparation [s] */
     double primal_violation, dual_residual;  /* KKT figures of the last update */
     double t_f;             /* OCP: the plan's final time [s] */
 } @NAME@_info;

@@ -170,7 +170,7 @@ int main(int argc, char** argv) {
     double t = 0.0, t_prev = 0.0, x_prev[NX], max_ratio = 0.0, speed;
     double goal_y = @NAME@_GOAL[1], start_y = @UNAME@_START_Y, t_max = @UNAME@_T_MAX;
     long k, limited = 0, n_updates = 0, n_steps = 0, cap, n_traj = 0;
-    double *update_s, *step_s, *traj;
+    double *update_s, *feedback_s, *step_s, *traj;
     const char* ended = "t_max";
     char detail[256] = "";
     int status = 0, i, last_status = 0;
@@ -207,9 +207,10 @@ int main(int argc, char** argv) {
     if (cap > @UNAME@_MAX_STEPS) cap = @UNAME@_MAX_STEPS;
     update_s = (double*) calloc((size_t) cap + 1, sizeof(double));
     step_s = (double*) calloc((size_t) cap + 1, sizeof(double));
+    feedback_s = (double*) calloc((size_t) cap + 1, sizeof(double));
     traj = trajectory ? (double*) calloc(3 * ((size_t) cap + 2), sizeof(double)) : NULL;
-    if (!update_s || !step_s || (trajectory && !traj)) { fprintf(stderr, "out of memory\n"); return 2; }
-    if (@UNAME@_METHOD == 3) update_s[n_updates++] = info->last_update_s;
+    if (!update_s || !feedback_s || !step_s || (trajectory && !traj)) { fprintf(stderr, "out of memory\n"); return 2; }
+    if (@UNAME@_METHOD == 3) { feedback_s[n_updates] = info->last_update_s; update_s[n_updates++] = info->last_update_s; }
     if (traj) { traj[0] = t; traj[1] = x[0]; traj[2] = x[1]; n_traj = 1; }
     memset(u, 0, sizeof(u));
     for (k = 0; k < @UNAME@_MAX_STEPS; ++k) {
@@ -220,7 +221,7 @@ int main(int argc, char** argv) {
         t0 = now();
         status = @NAME@_step(ws, t, x, cmd);
         step_s[n_steps++] = now() - t0;
-        if (info->replanned) update_s[n_updates++] = info->last_update_s;
+        if (info->replanned) { feedback_s[n_updates] = info->last_feedback_s; update_s[n_updates++] = info->last_update_s; }
         if (status < 0) { ended = "error"; snprintf(detail, sizeof detail, "a generated Function failed at t = %.4g s", t); break; }
         dt = @NAME@_hold(ws);
         {
@@ -317,15 +318,19 @@ int main(int argc, char** argv) {
                fabs(dx), pe, fs);
         printf("  \"steps\": %ld,\n  \"updates\": %ld,\n  \"fallbacks\": %ld,\n", info->steps, info->updates, info->fallbacks);
         printf("  \"update_median_us\": %.6g,\n  \"update_max_us\": %.6g,\n", 1e6 * median(update_s, n_updates), 1e6 * maximum(update_s, n_updates));
+        /* the update's feedback: from the measurement to its controls, without the next update's preparation */
+        printf("  \"feedback_median_us\": %.6g,\n  \"feedback_max_us\": %.6g,\n", 1e6 * median(feedback_s, n_updates), 1e6 * maximum(feedback_s, n_updates));
         printf("  \"step_median_us\": %.6g,\n  \"step_max_us\": %.6g,\n", 1e6 * median(step_s, n_steps), 1e6 * maximum(step_s, n_steps));
         printf("  \"workspace_bytes\": %lu,\n", (unsigned long) @NAME@_workspace_bytes(ws));
         printf("  \"counters\": {\"steps\": %ld, \"updates\": %ld, \"fallbacks\": %ld, \"fallback_steps\": %ld, "
                "\"nlp_failures\": %ld, \"cold_retries\": %ld, \"over_budget\": %ld, \"saturated\": %ld, \"threshold_holds\": %ld, "
                "\"stalls\": %ld, \"oscillations\": %ld, \"escape_steps\": %ld, \"sail_solved\": %ld, "
-               "\"sail_fallback\": %ld, \"limited_steps\": %ld, \"max_command_ratio\": %.17g},\n",
+               "\"sail_fallback\": %ld, \"limited_steps\": %ld, \"max_command_ratio\": %.17g, \"rti_steps\": %ld, "
+               "\"rti_fallbacks\": %ld, \"capture_updates\": %ld, \"capture_failures\": %ld},\n",
                info->steps, info->updates, info->fallbacks, info->fallback_steps, info->nlp_failures,
                info->cold_retries, info->over_budget, info->saturated, info->threshold_holds, info->stalls, info->oscillations,
-               info->escape_steps, info->sail_solved, info->sail_fallback, limited, max_ratio);
+               info->escape_steps, info->sail_solved, info->sail_fallback, limited, max_ratio, info->rti_steps,
+               info->rti_fallbacks, info->capture_updates, info->capture_failures);
         printf("  \"kkt\": {\"primal_violation\": %.6g, \"dual_residual\": %.6g}", info->primal_violation,
                info->dual_residual);
         if (@UNAME@_METHOD == 3)
@@ -346,6 +351,6 @@ int main(int argc, char** argv) {
     }
     @NAME@_free(ws);
     @NAME@_scratch_free(&plant.scratch, plant.fns, 4);
-    free(update_s); free(step_s); free(traj);
+    free(update_s); free(feedback_s); free(step_s); free(traj);
     return 0;
 }

@@ -10,9 +10,18 @@
 #define METHOD_CONTINUOUS 1
 #define METHOD_HYBRID 2
 #define METHOD_OCP 3
+/* where each of the hybrid's Functions is in fns: the RTI's preparation and feedback, then the end game's */
+#define FN_PREPARE 2
+#define FN_FEEDBACK 3
+#define FN_TIME_LEFT (2 + 2 * @UNAME@_RTI)
+#define FN_CAPTURE (3 + 2 * @UNAME@_RTI)
+#define FN_APPLIED (2 + 2 * @UNAME@_RTI + 2 * @UNAME@_CAPTURE)
+#define N_PREV_MAX (@UNAME@_N_PREV > 0 ? @UNAME@_N_PREV : 1)
+/* the longest plan applied at once: APPLIED RH intervals, or all of the capture's */
+#define PLAN_MAX (@UNAME@_APPLIED > @UNAME@_CAPTURE_NODES ? @UNAME@_APPLIED : @UNAME@_CAPTURE_NODES)
 
 struct @NAME@_workspace {
-    @NAME@_fn fns[2];
+    @NAME@_fn fns[7];
     int n_fns;
     @NAME@_scratch scratch;
     @NAME@_info info;
@@ -23,8 +32,20 @@ struct @NAME@_workspace {
 #if @UNAME@_METHOD == METHOD_HYBRID
     double w[@UNAME@_NW], lam_w[@UNAME@_NW], lam_g[@UNAME@_NG];
     double w_next[@UNAME@_NW], lam_w_next[@UNAME@_NW], lam_g_next[@UNAME@_NG];
-    double plan_u[@UNAME@_APPLIED * @UNAME@_NU], plan_dt[@UNAME@_APPLIED];
+    double plan_u[PLAN_MAX * @UNAME@_NU], plan_dt[PLAN_MAX];
     int has_previous, plan_left, plan_next, fallback_left;
+    double left;          /* time-to-go terminal: the time left after the last RH plan's horizon [s] */
+    int left_valid;
+    double capture_w[@UNAME@_CAPTURE_NW], capture_w_next[@UNAME@_CAPTURE_NW];
+    int capture_last;     /* 1 while the end game's last capture plan is in capture_w */
+    int dry_run;          /* 1 in create's dry run: no time budget, so that every solver runs once */
+    /* hybrid.scheme = "rti": the next warm update's QP, prepared at prep_t right after a plan */
+    double prep_w[@UNAME@_NW], prep_lam_w[@UNAME@_NW], prep_lam_g[@UNAME@_NG], prep_t;
+    double prep_H[@UNAME@_RTI_NH], prep_grad_f[@UNAME@_NW], prep_A[@UNAME@_RTI_NA];
+    double prep_lba[@UNAME@_NG], prep_uba[@UNAME@_NG], prep_lbd[@UNAME@_NW], prep_ubd[@UNAME@_NW];
+    int prepared;
+    /* hybrid.rate_limit: the control applied last, in the NLP's controls (the next plan's u_{-1}) */
+    double applied[N_PREV_MAX];
 #endif
 #if @UNAME@_METHOD == METHOD_OCP
     double states[(@UNAME@_NODES + 1) * @UNAME@_NX], controls[@UNAME@_NODES * @UNAME@_NU];
@@ -53,6 +74,17 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
 #elif @UNAME@_METHOD == METHOD_HYBRID
     { @NAME@_fn f = @UNAME@_FN(@NAME@_rh_update), g = @UNAME@_FN(@NAME@_apf_law);
       ws->fns[0] = f; ws->fns[1] = g; ws->n_fns = 2; }
+#if @UNAME@_RTI
+    { @NAME@_fn f = @UNAME@_FN(@NAME@_rti_prepare), g = @UNAME@_FN(@NAME@_rti_feedback);
+      ws->fns[FN_PREPARE] = f; ws->fns[FN_FEEDBACK] = g; ws->n_fns = 4; }
+#endif
+#if @UNAME@_CAPTURE
+    { @NAME@_fn f = @UNAME@_FN(@NAME@_time_left), g = @UNAME@_FN(@NAME@_capture_update);
+      ws->fns[FN_TIME_LEFT] = f; ws->fns[FN_CAPTURE] = g; ws->n_fns = FN_CAPTURE + 1; }
+#endif
+#if @UNAME@_N_PREV
+    { @NAME@_fn f = @UNAME@_FN(@NAME@_applied_control); ws->fns[FN_APPLIED] = f; ws->n_fns = FN_APPLIED + 1; }
+#endif
 #else
     { @NAME@_fn f = @UNAME@_FN(@NAME@_ocp_plan); ws->fns[0] = f; ws->n_fns = 1; }
 #endif
@@ -61,9 +93,16 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
         return NULL;
     }
 #if @UNAME@_METHOD == METHOD_HYBRID
-    /* a dry run of the RH update, so the solver sets up its own memory here and not in the first step */
+    /* a dry run of the RH update, so the solvers set up their own memory here and not in the first step:
+       a cold update, a warm one (the RTI's QP), and the capture OCP seeded from that plan */
     @NAME@_reset(ws, @NAME@_X0);
+    ws->dry_run = 1;
     @NAME@_update(ws, 0.0, @NAME@_X0);
+    if (@UNAME@_RTI) @NAME@_update(ws, @UNAME@_HYBRID_STEP, @NAME@_X0);
+#if @UNAME@_CAPTURE
+    if (ws->has_previous) { ws->left = 0.0; ws->left_valid = 1; @NAME@_update(ws, 0.0, @NAME@_X0); }
+#endif
+    ws->dry_run = 0;
 #endif
     @NAME@_reset(ws, @NAME@_X0);  /* the OCP solves its plan from the scenario's start */
     return ws;
@@ -115,6 +154,8 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 #endif
 #if @UNAME@_METHOD == METHOD_HYBRID
     ws->has_previous = 0; ws->plan_left = 0; ws->plan_next = 0; ws->fallback_left = 0;
+    ws->left = 0.0; ws->left_valid = 0; ws->capture_last = 0; ws->prepared = 0;
+    memset(ws->applied, 0, sizeof(ws->applied));
     memset(ws->w, 0, sizeof(ws->w)); memset(ws->lam_w, 0, sizeof(ws->lam_w)); memset(ws->lam_g, 0, sizeof(ws->lam_g));
 #endif
 #if @UNAME@_METHOD == METHOD_OCP
@@ -141,39 +182,114 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 }
 
 #if @UNAME@_METHOD == METHOD_HYBRID
-/* One RH update (guidance/hybrid.py: HybridGuidance.update): warm from the previous plan when there is one,
-   and cold again when that fails. */
+/* No plan to warm-start from and one hybrid step of APF steps (HybridGuidance._fallback). */
+static void @NAME@_fallback(@NAME@_workspace* ws) {
+    ws->has_previous = 0;
+    ws->prepared = 0;
+    ws->info.fallbacks++;
+    ws->fallback_left = @UNAME@_FALLBACK_STEPS;
+}
+
+#if @UNAME@_CAPTURE
+/* The end game (HybridGuidance._capture): the capture OCP once the last RH plan left at most CAPTURE_WITHIN
+   horizons after its end, and on while its plans pass.  1 when it made the plan (or fell back to the APF),
+   0 when the RH update is to run instead (cold: the law has left its plan). */
+static int @NAME@_capture(@NAME@_workspace* ws, double t, const double* state, double t0) {
+    double has_last = ws->capture_last, left = ws->left_valid ? ws->left : 0.0, dt = 0, applied = 0;
+    double ok = 0, viol = 0, dual = 0;
+    const double* in[7];
+    double* out[7];
+    int rc, i, n;
+    if (!ws->capture_last && !(ws->left_valid && ws->has_previous && ws->left <= @UNAME@_CAPTURE_WITHIN_S)) return 0;
+    in[0] = state; in[1] = &t; in[2] = ws->capture_w; in[3] = &has_last; in[4] = ws->w; in[5] = &left;
+    in[6] = ws->applied;
+    out[0] = ws->plan_u; out[1] = &dt; out[2] = &applied; out[3] = ws->capture_w_next; out[4] = &ok;
+    out[5] = &viol; out[6] = &dual;
+    rc = @NAME@_call(&ws->scratch, &ws->fns[FN_CAPTURE], in, 7, out, 7);
+    ws->has_previous = 0; ws->left_valid = 0;
+    ws->info.primal_violation = viol; ws->info.dual_residual = dual;
+    if (rc || ok == 0) {
+        ws->info.capture_failures++;
+        ws->capture_last = 0;
+        return 0;
+    }
+    if (!ws->dry_run && @NAME@_now() - t0 > @UNAME@_TIME_BUDGET_S) {
+        ws->info.over_budget++;
+        ws->capture_last = 0;
+        @NAME@_fallback(ws);
+        return 1;
+    }
+    ws->info.capture_updates++;
+    memcpy(ws->capture_w, ws->capture_w_next, sizeof(ws->capture_w));
+    ws->capture_last = 1;
+    n = (int) applied;
+    for (i = 0; i < n; ++i) ws->plan_dt[i] = dt;
+    ws->plan_left = n;
+    ws->plan_next = 0;
+    return 1;
+}
+#endif
+
+/* One update (guidance/hybrid.py: HybridGuidance.update): the capture OCP in the end game (time-to-go
+   terminal), else the RH update, warm from the previous plan when there is one and cold again when that fails. */
 static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
-    double warm = ws->has_previous ? 1.0 : 0.0, ok = 0, viol = 0, dual = 0, elapsed;
+    double warm = ws->has_previous ? 1.0 : 0.0, ok = 0, viol = 0, dual = 0, rti_step = 0, left_now = 0;
+    int fed = 0;  /* 1 when the prepared feedback made the plan (its time left came with it) */
     const double* in[6];
-    double* out[8];
+    double* out[9];
     double t0 = @NAME@_now();
     int rc;
+    ws->info.replanned = 1;
+    ws->info.updates++;
+#if @UNAME@_CAPTURE
+    if (@NAME@_capture(ws, t, state, t0)) {
+        ws->info.last_update_s = ws->info.last_feedback_s = @NAME@_now() - t0;
+        return;
+    }
+    warm = ws->has_previous ? 1.0 : 0.0;
+#endif
+#if @UNAME@_N_PREV
+    /* a cold update reads u_{-1} where a shift finds it: the control applied last */
+    if (warm == 0.0) memcpy(ws->w + @UNAME@_PREV_START, ws->applied, sizeof(ws->applied));
+#endif
     in[0] = state; in[1] = ws->w; in[2] = ws->lam_w; in[3] = ws->lam_g; in[4] = &warm; in[5] = &t;
     out[0] = ws->plan_u; out[1] = ws->plan_dt; out[2] = ws->w_next; out[3] = ws->lam_w_next;
-    out[4] = ws->lam_g_next; out[5] = &ok; out[6] = &viol; out[7] = &dual;
-    rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8);
+    out[4] = ws->lam_g_next; out[5] = &ok; out[6] = &viol; out[7] = &dual; out[8] = &rti_step;
+#if @UNAME@_RTI
+    if (warm == 1.0 && ws->prepared && fabs(ws->prep_t - t) < 1e-6) {  /* the feedback phase only */
+        const double* fin[12];
+        double* fout[10];
+        fin[0] = state; fin[1] = &t; fin[2] = ws->prep_w; fin[3] = ws->prep_lam_w; fin[4] = ws->prep_lam_g;
+        fin[5] = ws->prep_H; fin[6] = ws->prep_grad_f; fin[7] = ws->prep_A; fin[8] = ws->prep_lba;
+        fin[9] = ws->prep_uba; fin[10] = ws->prep_lbd; fin[11] = ws->prep_ubd;
+        for (rc = 0; rc < 8; ++rc) fout[rc] = out[rc];
+        fout[8] = &rti_step; fout[9] = &left_now;
+        rc = @NAME@_call(&ws->scratch, &ws->fns[FN_FEEDBACK], fin, 12, fout, 10);
+        fed = !rc;
+    } else
+#endif
+    rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8 + @UNAME@_RTI);
+    ws->prepared = 0;
+    if (@UNAME@_RTI && warm == 1.0 && !rc) {  /* hybrid.scheme = "rti": the step taken, or the full solve instead */
+        if (rti_step != 0) ws->info.rti_steps++; else ws->info.rti_fallbacks++;
+    }
     if ((rc || ok == 0) && warm == 1.0) {  /* a warm start can lead the solver astray: once more, cold */
         ws->info.cold_retries++;
         warm = 0.0;
-        rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8);
+        fed = 0;
+        rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8 + @UNAME@_RTI);
     }
-    elapsed = @NAME@_now() - t0;
-    ws->info.replanned = 1;
-    ws->info.last_update_s = elapsed;
     ws->info.primal_violation = viol; ws->info.dual_residual = dual;
-    ws->info.updates++;
     if (rc || ok == 0) {
         ws->info.nlp_failures++;
         ok = 0;
-    } else if (elapsed > @UNAME@_TIME_BUDGET_S) {
+    } else if (!ws->dry_run && @NAME@_now() - t0 > @UNAME@_TIME_BUDGET_S) {
         ws->info.over_budget++;
         ok = 0;
     }
     if (ok == 0) {
-        ws->has_previous = 0;
-        ws->info.fallbacks++;
-        ws->fallback_left = @UNAME@_FALLBACK_STEPS;
+        @NAME@_fallback(ws);
+        ws->info.last_update_s = ws->info.last_feedback_s = @NAME@_now() - t0;
         return;
     }
     memcpy(ws->w, ws->w_next, sizeof(ws->w));
@@ -182,6 +298,34 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     ws->has_previous = 1;
     ws->plan_left = @UNAME@_APPLIED;
     ws->plan_next = 0;
+    ws->info.last_feedback_s = @NAME@_now() - t0;  /* the controls are known: the rest is for the next update */
+#if @UNAME@_CAPTURE
+    if (fed) {
+        ws->left = left_now;
+        ws->left_valid = 1;
+    } else {   /* the time left after this plan's horizon, for the next update's end-game test */
+        const double* lin[3];
+        double* lout[1];
+        lin[0] = ws->w; lin[1] = state; lin[2] = &t; lout[0] = &ws->left;
+        ws->left_valid = @NAME@_call(&ws->scratch, &ws->fns[FN_TIME_LEFT], lin, 3, lout, 1) == 0;
+    }
+#endif
+#if @UNAME@_RTI
+    {   /* the next warm update's preparation: the shifted plan and its QP, at the time it will run */
+        const double* pin[4];
+        double* pout[10];
+        int i;
+        double t_next = t;
+        for (i = 0; i < @UNAME@_APPLIED; ++i) t_next += ws->plan_dt[i];
+        pin[0] = ws->w; pin[1] = ws->lam_w; pin[2] = ws->lam_g; pin[3] = &t_next;
+        pout[0] = ws->prep_w; pout[1] = ws->prep_lam_w; pout[2] = ws->prep_lam_g; pout[3] = ws->prep_H;
+        pout[4] = ws->prep_grad_f; pout[5] = ws->prep_A; pout[6] = ws->prep_lba; pout[7] = ws->prep_uba;
+        pout[8] = ws->prep_lbd; pout[9] = ws->prep_ubd;
+        ws->prepared = @NAME@_call(&ws->scratch, &ws->fns[FN_PREPARE], pin, 4, pout, 10) == 0;
+        ws->prep_t = t_next;
+    }
+#endif
+    ws->info.last_update_s = @NAME@_now() - t0;
 }
 #endif
 
@@ -203,21 +347,31 @@ int @NAME@_step(@NAME@_workspace* ws, double t, const double* state, double* con
         return @UNAME@_OK;
     }
 #elif @UNAME@_METHOD == METHOD_HYBRID
-    if (ws->plan_left == 0 && ws->fallback_left == 0) @NAME@_update(ws, t, state);
-    if (ws->fallback_left > 0) {
-        int rc;
-        ws->fallback_left--;
-        ws->info.fallback_steps++;
-        rc = @NAME@_apf_step(ws, 1, t, state, control_out);
-        return rc ? rc : @UNAME@_FALLBACK;
-    }
     {
-        int i, k = ws->plan_next;
-        for (i = 0; i < @UNAME@_NU; ++i) control_out[i] = ws->plan_u[k * @UNAME@_NU + i];
-        ws->hold = ws->plan_dt[k];
-        ws->plan_next++;
-        ws->plan_left--;
-        return @UNAME@_OK;
+        int rc;
+        if (ws->plan_left == 0 && ws->fallback_left == 0) @NAME@_update(ws, t, state);
+        if (ws->fallback_left > 0) {
+            ws->fallback_left--;
+            ws->info.fallback_steps++;
+            rc = @NAME@_apf_step(ws, 1, t, state, control_out);
+            rc = rc ? rc : @UNAME@_FALLBACK;
+        } else {
+            int i, k = ws->plan_next;
+            for (i = 0; i < @UNAME@_NU; ++i) control_out[i] = ws->plan_u[k * @UNAME@_NU + i];
+            ws->hold = ws->plan_dt[k];
+            ws->plan_next++;
+            ws->plan_left--;
+            rc = @UNAME@_OK;
+        }
+#if @UNAME@_N_PREV
+        if (rc >= 0) {  /* the rate limit's u_{-1} of the next plan (HybridGuidance.__call__) */
+            const double* ain[1];
+            double* aout[1];
+            ain[0] = control_out; aout[0] = ws->applied;
+            if (@NAME@_call(&ws->scratch, &ws->fns[FN_APPLIED], ain, 1, aout, 1)) return @UNAME@_EVAL_ERROR;
+        }
+#endif
+        return rc;
     }
 #else
     {
