@@ -129,6 +129,31 @@ def test_a_rate_limit_is_checked():
         replace(sc.hybrid, rate_limit=-1.0)
     with pytest.raises(ScenarioError, match="hybrid.rate_limit"):
         replace(sc.hybrid, rate_limit="fast")
+    with pytest.raises(ScenarioError, match="at least 0.1"):
+        replace(sc.hybrid, rate_limit=1e-9)
     law = HybridGuidance(thesis_motorboat(3.0))
     assert law.rh.slew == pytest.approx(3.0) and law.rh.nlp.n_prev == 2
     assert HybridGuidance(thesis_motorboat(0.0)).rh.nlp.n_prev == 0
+
+
+def test_after_an_unsaturated_apf_step_the_next_plan_starts_from_a_feasible_control():
+    """The APF without saturation commands any thrust; the control the next plan ramps from is that
+    command brought into the thrust disk, so one forced fallback costs one fallback, not the run."""
+    from apf_ocp.guidance.hybrid import run_hybrid
+    from apf_ocp.guidance.rh_update import planned_control
+    sc = apf_ocp.load_scenario(MOTORBOAT_TOML, ["stream.u_max=5", "apf.saturate=false"])
+    inner = HybridGuidance(sc).rh.function
+    calls = []
+
+    def first_fails(*args):
+        out = list(inner(*args))
+        calls.append(1)
+        if len(calls) == 1:  # the first update (cold: no retry)
+            out[5] = 0
+        return out
+    r = run_hybrid(sc, functions={"rh_update": first_fails})
+    assert r.counters["fallback_steps"] == 1 and r.counters["nlp_failures"] == 1
+    assert r.converged, r.message
+    law = HybridGuidance(sc)
+    v = planned_control(sc, None, law.rh.nlp, np.array([80.0, 400.0]))
+    assert np.hypot(*v) == pytest.approx(1.0) and v[1] / v[0] == pytest.approx(5.0)

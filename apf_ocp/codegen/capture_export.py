@@ -21,6 +21,8 @@ this export solves in full every time (the capture's RTI in C is not done yet).
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -50,8 +52,16 @@ def time_left_function(rh) -> ca.Function:
 
 
 def applied_control_function(rh) -> ca.Function:
+    """u_prev from an applied control, as :func:`apf_ocp.guidance.rh_update.planned_control` forms it:
+    the sailboat's push; the motorboat's command scaled along itself onto the thrust disk; clipped into
+    the bounds (an unsaturated APF command would make the next plan's u_prev row infeasible)."""
     u = ca.MX.sym("u", len(rh.scenario.vehicle.controls))
     mapped = u if rh.relaxation is None else rh.relaxation.effect_map(u)
+    a_max = getattr(rh.scenario.vehicle, "accel_max", math.inf) if rh.relaxation is None else math.inf
+    if math.isfinite(a_max):
+        mapped = mapped * ca.fmin(1.0, a_max / ca.sqrt(ca.sumsqr(mapped[:2]) + 1e-300))
+    lo, hi = rh.nlp.control_bounds(0)
+    mapped = ca.fmin(ca.fmax(mapped, ca.DM(lo)), ca.DM(hi))
     return ca.Function("applied_control", [u], [mapped], ["u"], ["u_nlp"])
 
 

@@ -13,10 +13,9 @@ Every ``hybrid.step`` (delta) seconds the law replans:
    (``counters['cold_retries']``); if that fails too, ran out of iterations or of its time
    budget, the APF law steers until the next replan (``counters['fallback_steps']``).
 
-With ``hybrid.terminal = "time_to_go"`` the end game is a minimum-time capture OCP to the
-goal at rest (:mod:`apf_ocp.guidance.capture`, ``counters['capture_updates']``).
-
-:func:`~apf_ocp.sim.simulate.simulate` steps the plant; the law never does.
+With ``hybrid.terminal = "time_to_go"`` (the default) the end game is a minimum-time capture OCP to the goal at rest
+(:mod:`apf_ocp.guidance.capture`, ``counters['capture_updates']``), also tried when an RH update fails near the end.
+ :func:`~apf_ocp.sim.simulate.simulate` steps the plant; the law never does.
 
 "sound" formulation (fixed horizon h, thrust bounded as acceleration):
 
@@ -57,13 +56,12 @@ from ..model.transcription import MultipleShooting
 from ..world.vehicles import Sailboat
 from .apf import APFGuidance
 from .capture import Capture
-from .rh_update import RHUpdate, slew_rate, solver_options
+from .rh_update import RHUpdate, planned_control, slew_rate, solver_options
 from .rti import RealTimeIteration, rti_qpsol
 from .terminal import terminal_constraints, terminal_cost, time_to_go_terms
 from .thesis_rh import ThesisRH
 
-#: a failed RH update tries the capture OCP instead of the APF when the last plan's time left after its
-#: horizon was at most this many of the capture's longest plan (its solve then fails fast when too far)
+#: a failed RH update tries the capture OCP instead of the APF when the last plan's time left was at most this many of its longest plan
 RESCUE_WITHIN = 2.0
 #: the most APF steps one fallback may take (hybrid.step / apf.dt)
 MAX_FALLBACK_STEPS = 1e5
@@ -237,7 +235,7 @@ class HybridGuidance(Law):
         # hybrid.scheme = "rti" in Python: (t, QP data) of the next warm update, prepared after a plan
         self._split, self._prepared = self.rh.rti is not None and "rh_update" not in functions, None
         self._time_left = None  # rti_feedback's time left after its plan's horizon [s]
-        self._plan = []        # controls still to apply: (u, hold), or None for an APF step
+        self._plan = []        # controls still to apply: (u, hold, u in the NLP's controls), or None for an APF step
         self._applied = np.zeros(self.rh.nlp.n_prev) if isinstance(self.rh, SoundRH) else None  # last u, NLP space
         self.plans = []        # every successful plan's positions, for figures: {t, x, y}
 
@@ -278,7 +276,8 @@ class HybridGuidance(Law):
         if time.perf_counter() - tic > hyb.time_budget_s:
             self.counters["over_budget"] += 1
             return self._fallback()
-        plan = list(zip(np.asarray(u).T, np.asarray(dt).ravel()))
+        planned = rh.nlp.unpack(np.asarray(w).ravel())[1]  # in the NLP's controls: the next plan's u_prev
+        plan = [(uk, hk, planned[k]) for k, (uk, hk) in enumerate(zip(np.asarray(u).T, np.asarray(dt).ravel()))]
         self._ready = time.perf_counter()  # the controls are known: the rest is for the next update
         self._previous = (np.asarray(w).ravel(), np.asarray(lam_w).ravel(), np.asarray(lam_g).ravel())
         states = rh.nlp.unpack(self._previous[0])[0]
@@ -289,7 +288,7 @@ class HybridGuidance(Law):
             self._left = float(left)
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
         if self._split:  # hybrid.scheme = "rti": the next warm update's preparation
-            t_next = t + sum(h for _, h in plan)
+            t_next = t + sum(item[1] for item in plan)
             self._prepared = (t_next, rh.rti_prepare(*self._previous, t_next))
         return plan
 
@@ -324,7 +323,7 @@ class HybridGuidance(Law):
                                self._applied)
             controls, iterations = capture.solve(p, w0)
         self.iterations += iterations
-        self._previous, self._left = None, (self._left if rescue else None)  # a rescue may be tried again
+        self._previous, self._left = None, None  # a failed rescue is not tried again before the next plan
         if controls is None:
             self.counters["capture_failures"] += 1
             return None
@@ -334,6 +333,8 @@ class HybridGuidance(Law):
             return self._fallback()
         self._ready = time.perf_counter()
         capture.prepare(t + sum(dt for _, dt in controls))  # the next update's QP, before the plan is applied
+        planned = capture.nlp.unpack(capture.last)[1]  # in the NLP's controls: u_prev after each
+        controls = [(uk, hk, planned[k]) for k, (uk, hk) in enumerate(controls)]
         self.counters["capture_updates"] += 1
         states = capture.nlp.unpack(capture.last)[0]
         self.plans.append({"t": float(t), "x": states[:, 0].tolist(), "y": states[:, 1].tolist()})
@@ -380,11 +381,11 @@ class HybridGuidance(Law):
             self.hold = self.apf.hold
             u = self.apf(t, x)
         else:
-            u, self.hold = item
+            u, self.hold, planned = item
             u = np.asarray(u, float)
         if self._applied is not None and len(self._applied):  # the rate limit's u_{-1} of the next plan
-            relax = self.rh.relaxation
-            self._applied = u.copy() if relax is None else np.asarray(relax.from_controls(u[None, :]), float)[0]
+            self._applied = (np.asarray(planned, float) if item is not None
+                             else planned_control(self.scenario, self.rh.relaxation, self.rh.nlp, u))
         return u
 
 

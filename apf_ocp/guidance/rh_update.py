@@ -37,6 +37,21 @@ def slew_rate(scenario, relaxation=None) -> float | None:
     return rate * radius
 
 
+
+def planned_control(scenario, relaxation, nlp, u) -> np.ndarray:
+    """A command the plant got from elsewhere (the APF fallback's) as a control the RH NLP can start
+    from, its u_{-1}: the sailboat's sail angle and drag as its push; clipped into the control bounds
+    and (motorboat) onto the thrust disk, so that the next plan's u_{-1} row is feasible (an
+    unsaturated APF commands any thrust)."""
+    v = np.asarray(u, float) if relaxation is None else np.asarray(relaxation.from_controls(u[None, :]), float)[0]
+    a_max = getattr(scenario.vehicle, "accel_max", math.inf) if relaxation is None else math.inf
+    norm = float(np.hypot(v[0], v[1]))
+    if math.isfinite(a_max) and norm > a_max:  # along the command, onto the disk
+        v = v * (a_max / norm)
+    lo, hi = nlp.control_bounds(0)
+    return np.clip(v, lo, hi)
+
+
 class RHUpdate:
     """One receding-horizon update as one CasADi Function, ``self.function``:
 

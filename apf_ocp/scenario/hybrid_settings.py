@@ -16,6 +16,8 @@ FORMULATIONS = ("sound", "thesis")
 QPSOLS = ("qrqp", "daqp", "osqp")
 SCHEMES = ("full", "rti")
 
+#: the smallest hybrid.rate_limit other than 0 (off) [1/s]
+MIN_RATE_LIMIT = 0.1
 #: the most intervals of the hybrid's receding-horizon NLP (hybrid.horizon / hybrid.dt)
 MAX_RH_NODES = 2000
 
@@ -86,6 +88,9 @@ class HybridSettings:
                progress_weight=number(self.progress_weight, "hybrid.progress_weight", nonnegative=True),
                thesis_dv_max=number(self.thesis_dv_max, "hybrid.thesis_dv_max", positive=True),
                rate_limit=number(self.rate_limit, "hybrid.rate_limit", nonnegative=True, hi=1e6))
+        if 0 < self.rate_limit < MIN_RATE_LIMIT:  # it would freeze the control at its first value
+            raise ScenarioError(f"must be 0 (off) or at least {MIN_RATE_LIMIT:g} /s (a full reversal in "
+                                f"{2 / MIN_RATE_LIMIT:g} s), got {self.rate_limit:g}", "hybrid.rate_limit")
         h, d, dt = self.horizon, self.step, self.dt
         if d > h + 1e-12:
             raise ScenarioError(f"must not exceed hybrid.horizon ({h:g} s), got {d:g}", "hybrid.step")
