@@ -294,3 +294,14 @@ def test_vehicles_without_a_velocity_state_plan_round_islands(path, overrides):
     assert refined and r.t_f <= min(refined) + 1e-9
     path_xy = np.column_stack([r.trajectory["x"], r.trajectory["y"]])
     assert np.min(sc.islands[0].clearance(path_xy)) > 0.0
+
+
+def test_a_point_within_bank_tol_past_a_bank_is_put_on_it_and_one_beyond_is_not():
+    from apf_ocp.sim.contact import BANK_TOL, onto_banks
+    states = np.array([[0.0, -0.5 * BANK_TOL, 1.0], [1.0, 10.0 + 0.5 * BANK_TOL, 2.0],
+                       [2.0, -2 * BANK_TOL, 3.0], [3.0, 10.0 + 2 * BANK_TOL, 4.0], [4.0, 5.0, 5.0]])
+    out = onto_banks(states, 10.0)
+    assert out[:, 1].tolist() == [0.0, 10.0, -2 * BANK_TOL, 10.0 + 2 * BANK_TOL, 5.0]
+    assert np.array_equal(out[:, [0, 2]], states[:, [0, 2]])  # only y moves
+    assert states[0, 1] < 0.0  # a copy: the input is untouched
+    assert np.array_equal(onto_banks(states, None), states)  # no banks (an open sea)

@@ -14,6 +14,7 @@ from .initial_guess import rollout
 from ..model.model import Model
 from .problem import CHECK_SUBSTEPS, PROPAGATE_SPLIT, OCPProblem, build_ocp
 from .search import seed_build_s, solve_problem
+from ..sim.contact import onto_banks
 from ..sim.results import Result
 from ..sim.simulate import ENDINGS, Law, arrives_too_fast, build_result, goal_state, initial_state, simulate
 from ..model.nlp_solvers import Solution
@@ -81,7 +82,8 @@ def ocp_result(problem: OCPProblem, best: Solution, sols) -> "Result":
     thesis_plan = best.success and knows == 1.0 and settings.discretization == "thesis"
     if (best.success and plan_is_model and roll.ended not in ENDINGS and arrived) or thesis_plan:
         # the plan is the trajectory: the model's own, or Listing B.6's recursion (thesis)
-        t, states, controls = np.linspace(0.0, best.t_f, N + 1), best.states, best.controls
+        # (a node within BANK_TOL past a bank, where the NLP's bound holds to its tolerance, is on it)
+        t, states, controls = np.linspace(0.0, best.t_f, N + 1), onto_banks(best.states, sc.width), best.controls
         control_t, ended = t, "plan"
         status, message = "converged", f"solver: {best.return_status}"
         if thesis_plan and (roll.ended in ENDINGS or not arrived):

@@ -20,6 +20,18 @@ import numpy as np
 BANK_TOL = 1e-6
 
 
+def onto_banks(states, width):
+    """``states`` (rows of [x, y, ...], or one state) with every y within ``BANK_TOL``
+    past a bank put back on it (a copy, float); ``width`` None: no banks."""
+    out = np.array(states, dtype=float)
+    if width is None:
+        return out
+    y = out[..., 1]
+    y[(y < 0.0) & (y >= -BANK_TOL)] = 0.0
+    y[(y > width) & (y <= width + BANK_TOL)] = width
+    return out
+
+
 @dataclass(frozen=True)
 class Contact:
     """Where along a step's polyline the path first meets a bank or an island."""

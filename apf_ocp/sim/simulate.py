@@ -17,7 +17,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .contact import BANK_TOL, first_contact, root_in_step
+from .contact import first_contact, onto_banks, root_in_step
 from ..world.domain import check_current, left_grids
 from ..errors import CtrlC, ScenarioError, caused_by_interrupt
 from ..model.model import Model
@@ -174,11 +174,7 @@ def simulate(model: Model, law: Law, x0=None, mission=None, t_max: float | None 
                 ts.append(t)
                 xs.append(x_next)
                 break
-            if scenario.width is not None:  # within BANK_TOL beyond a bank is on it
-                if -BANK_TOL <= x_next[1] < 0.0:
-                    x_next[1] = 0.0
-                elif scenario.width < x_next[1] <= scenario.width + BANK_TOL:
-                    x_next[1] = scenario.width
+            x_next = onto_banks(x_next, scenario.width)  # within BANK_TOL beyond a bank is on it
             t = t + dt
             us.append(u)
             ts.append(t)
