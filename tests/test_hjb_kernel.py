@@ -104,6 +104,24 @@ def test_the_compiled_kernel_and_numpy_give_the_same_field(name, cached, monkeyp
 
 
 @needs_cc
+@pytest.mark.parametrize("name", ["island", "anisotropic"])
+def test_the_threaded_solve_gives_the_serial_field_bit_for_bit(name, cached, monkeypatch):
+    """On two cores the coarse solve and the columns' feet run in threads beside the fine solve: the
+    field must not change by a bit (nothing is shared between them), nor may an error be lost."""
+    grid = GRIDS[name]()
+    monkeypatch.setattr(kernel, "_cores", lambda: 2)
+    T_threads, info_threads = solve_zermelo(grid, tol=1e-9)
+    monkeypatch.setattr(kernel, "_cores", lambda: 1)
+    T_serial, info_serial = solve_zermelo(grid, tol=1e-9)
+    assert np.array_equal(T_threads, T_serial)
+    assert info_threads == info_serial
+    for cores in (1, 2):  # run now, or in a thread: the error reaches result() either way
+        monkeypatch.setattr(kernel, "_cores", lambda: cores)
+        with pytest.raises(ZeroDivisionError):
+            kernel.in_background(lambda: 1 / 0).result()
+
+
+@needs_cc
 def test_the_uniform_current_field_matches_zermelos_closed_form(cached):
     grid = uniform_grid()
     T, info = solve_zermelo(grid)

@@ -52,7 +52,9 @@ converges to the viscosity solution, with first-order error in the grid spacing
 Nodes within two cells of the goal start from the exact time in their own (locally uniform)
 current.  :func:`solve_zermelo` by default also solves on every other node and
 Richardson-extrapolates (:mod:`.extrapolate`): second order where T is smooth
-(tests/test_hjb_order.py, docs/time_to_go.md).
+(tests/test_hjb_order.py, docs/time_to_go.md).  With two cores or more, the coarse solve and the
+columns' feet run in threads beside the fine solve (:func:`.kernel.in_background`; the kernel's calls
+release the GIL): the same numbers, bit for bit.
 """
 from __future__ import annotations
 
@@ -295,12 +297,15 @@ def solve_zermelo(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 200,
     share of reachable nodes that took the extrapolated value); ``extrapolate=False``: the
     first-order solve alone."""
     grid = checked(grid)
-    fine, info = solve_first_order(grid, tol=tol, max_sweeps=max_sweeps)
     small = coarse_grid(grid)
-    if not extrapolate or len(small.x) < 4 or len(small.y) < 4:
+    coarse_too = extrapolate and len(small.x) >= 4 and len(small.y) >= 4
+    # the coarse solve is independent of the fine one: in a second thread while the fine one runs
+    rough = kernel.in_background(solve_first_order, small, tol, max_sweeps) if coarse_too else None
+    fine, info = solve_first_order(grid, tol=tol, max_sweeps=max_sweeps)
+    if not coarse_too:
         return fine, dict(info, extrapolated=0.0) if extrapolate else info
     try:
-        rough, coarse = solve_first_order(small, tol=tol, max_sweeps=max_sweeps)
+        rough, coarse = rough.result()
     except ValueError:  # the goal is not within two coarse cells of a node (it is in a dropped last cell)
         return fine, dict(info, extrapolated=0.0)
     speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))

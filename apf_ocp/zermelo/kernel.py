@@ -20,6 +20,7 @@ import shlex
 import subprocess
 import tempfile
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
 
 import numpy as np
@@ -49,6 +50,32 @@ _FEET_ARGS = [_i64, _i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, 
 _SWEEPS_ARGS = [_i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _I64, _F64, _I64, _F64, _F64, _F64, _I64, _F64,
                 _F64, _F64, _i64, _f64, _F64, _F64, _f64, _f64, _f64, _f64, _f64, _f64, _i64, _OUT_F64,
                 ctypes.POINTER(ctypes.c_double)]
+
+
+def in_background(function, *args):
+    """``function(*args)`` started in a thread when the process may use more than one core, else
+    run now; either way an object whose ``result()`` is its value (or raises its exception).  The
+    kernel's ctypes calls release the GIL, so two of them run on two cores at once."""
+    if _cores() > 1:
+        pool = ThreadPoolExecutor(max_workers=1)
+        try:
+            return pool.submit(function, *args)
+        finally:
+            pool.shutdown(wait=False)
+    done = Future()
+    try:
+        done.set_result(function(*args))
+    except BaseException as exc:  # noqa: BLE001 (re-raised by result(), as a thread's would be)
+        done.set_exception(exc)
+    return done
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def source() -> str:
@@ -167,8 +194,10 @@ def sweeps(library, T, x, y, u, v, cost, fixed, vx, vy, table, cone, hx, hy, rea
     (``hjb.factored_cone``); ``reach`` [m]: the foot's longest travel."""
     if not (T.dtype == np.float64 and T.flags.c_contiguous and T.flags.writeable):
         raise ValueError("T must be a writeable C-contiguous float64 array")
+    # the two axes' feet are independent: the columns' in a second thread (the call releases the GIL)
+    cols = in_background(feet, library, 1, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
     rows = feet(library, 0, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
-    cols = feet(library, 1, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
+    cols = cols.result()
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, u, v, cost)]
     fixed = np.ascontiguousarray(fixed, dtype=np.int64)
     table = np.ascontiguousarray(table, dtype=np.float64)
