@@ -361,3 +361,23 @@ def test_review_findings_on_callables_coordinates_hashes_and_divergence(tmp_path
     assert export_hash(a, "apf", CodegenSettings()) != export_hash(b, "apf", CodegenSettings())
     grid = GridField(np.linspace(0, 10, 5), np.linspace(0, 10, 5), np.ones((5, 5)), np.zeros((5, 5)))
     assert left_grids([grid], np.array([[np.nan, 5.0], [2.0, 5.0]]), [0.0, 0.0]) == (-1, "")
+
+
+def test_the_banded_collocation_solve_is_lapacks_and_reproduces_a_cubic():
+    """world.splines.banded_solve (elimination within the band, no pivoting) against LAPACK on the
+    not-a-knot collocation matrices of uneven axes, and the spline through a cubic's samples is
+    that cubic (not-a-knot ends reproduce cubics exactly)."""
+    from apf_ocp.world.splines import banded_solve, basis_matrix, not_a_knot, pad_axis, spline_function
+    rng = np.random.default_rng(3)
+    for n in (4, 5, 9, 60):
+        axis = pad_axis(np.cumsum(rng.uniform(0.5, 1.5, n)))
+        A, B = basis_matrix(not_a_knot(axis), axis), rng.normal(size=(len(axis), 7))
+        assert np.allclose(banded_solve(A, B), np.linalg.solve(A, B), rtol=1e-12, atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        banded_solve(np.array([[0.0, 1.0], [1.0, 0.0]]), np.ones((2, 1)))
+    x, y = np.linspace(-2.0, 3.0, 11), np.linspace(0.0, 4.0, 9)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    cubic = lambda a, b: 0.5 * a ** 3 - a * b ** 2 + 2 * b ** 3 - a + 1.0  # noqa: E731
+    f = spline_function("cubic", [x, y], [cubic(X, Y)])
+    for p in ((0.37, 1.11), (-1.9, 3.95), (2.5, 0.2)):
+        assert abs(float(f(p)) - cubic(*p)) <= 1e-9 * (1 + abs(cubic(*p)))

@@ -108,13 +108,41 @@ def basis_matrix(knots, x, degree: int = DEGREE) -> np.ndarray:
     return B
 
 
+def banded_solve(A, B) -> np.ndarray:
+    """X with A X = B, A (n, n) banded (a collocation matrix), B (n, m): Gaussian elimination
+    without pivoting, row by row within the band, each step vectorised over B's m columns.
+    B-spline collocation matrices at sites that interlace the knots (Schoenberg-Whitney) are
+    totally positive, for which elimination without pivoting is stable (de Boor, A Practical
+    Guide to Splines, ch. XIII).  Not LAPACK: a multithreaded BLAS took 0.2 s for this
+    200 x 200 solve on a busy two-core machine (its threads wait for a core), this takes 2 ms."""
+    U, X = np.array(A, float), np.array(B, float)
+    n = U.shape[0]
+    rows, cols = np.nonzero(U)
+    lower, upper = int(np.max(rows - cols, initial=0)), int(np.max(cols - rows, initial=0))
+    for k in range(n):
+        pivot = U[k, k]
+        if pivot == 0.0:
+            raise np.linalg.LinAlgError("a zero pivot in the collocation matrix")
+        end = min(n, k + upper + 1)
+        for i in range(k + 1, min(n, k + lower + 1)):
+            factor = U[i, k] / pivot
+            if factor != 0.0:
+                U[i, k:end] -= factor * U[k, k:end]
+                X[i] -= factor * X[k]
+    for k in range(n - 1, -1, -1):
+        end = min(n, k + upper + 1)
+        X[k] = (X[k] - U[k, k + 1:end] @ X[k + 1:end]) / U[k, k]
+    return X
+
+
 def spline_coefficients(grid, values) -> np.ndarray:
     """The tensor-product cubic B-spline through ``values`` (shape of the grid, axes in
-    the grid's order): one collocation solve per axis (the problem is separable), so a
-    (61, 26, 51) grid takes milliseconds, not the seconds of a general sparse fit."""
+    the grid's order): one collocation solve per axis (the problem is separable;
+    :func:`banded_solve`), so a (61, 26, 51) grid takes milliseconds, not the seconds of
+    a general sparse fit."""
     c = np.asarray(values, float)
     for axis, points in enumerate(grid):
         A = basis_matrix(not_a_knot(points), points)
-        c = np.moveaxis(np.linalg.solve(A, np.moveaxis(c, axis, 0).reshape(len(points), -1)).reshape(
-            np.moveaxis(c, axis, 0).shape), 0, axis)
+        moved = np.moveaxis(c, axis, 0)
+        c = np.moveaxis(banded_solve(A, moved.reshape(len(points), -1)).reshape(moved.shape), 0, axis)
     return c
