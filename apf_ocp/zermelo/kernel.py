@@ -20,7 +20,6 @@ import shlex
 import subprocess
 import tempfile
 import warnings
-from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import resources
 
 import numpy as np
@@ -56,6 +55,7 @@ def in_background(function, *args):
     """``function(*args)`` started in a thread when the process may use more than one core, else
     run now; either way an object whose ``result()`` is its value (or raises its exception).  The
     kernel's ctypes calls release the GIL, so two of them run on two cores at once."""
+    from concurrent.futures import Future, ThreadPoolExecutor  # only when a field is solved (its import: 15 ms)
     if _cores() > 1:
         pool = ThreadPoolExecutor(max_workers=1)
         try:
