@@ -18,6 +18,7 @@ from apf_ocp.guidance.terminal import terminal_speed
 from apf_ocp.world.vehicles import HeadingBoat
 from apf_ocp.zermelo.field import cached_time_to_go, time_to_go
 from apf_ocp.zermelo.hjb import ZermeloGrid, solve_zermelo
+from apf_ocp.zermelo.problem import SWEEP_TOL
 from apf_ocp.zermelo.unsteady import UnsteadyGrid, solve_unsteady
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -129,7 +130,7 @@ def test_a_steady_current_gives_the_steady_solvers_field_at_every_time():
     away = np.hypot(X - goal[0], Y - goal[1]) > 3.0  # past the seeds (each solver starts the goal its way)
     uniform = (0.4 + 0.0 * X, 0.1 + 0.0 * X)
     t, T, info = solve_unsteady(UnsteadyGrid(xs, ys, lambda s: uniform, V, goal, 0.0, 40.0))
-    steady, _ = solve_zermelo(ZermeloGrid(xs, ys, *uniform, V, goal), tol=1e-7)
+    steady, _ = solve_zermelo(ZermeloGrid(xs, ys, *uniform, V, goal), tol=SWEEP_TOL)  # the unsteady default
     np.testing.assert_array_equal(T[-1], steady)
     assert t[0] == 0.0 and t[-1] == 40.0 and len(t) > 5
     exact = steady_exact(X, Y, goal, (0.4, 0.1))
@@ -139,7 +140,7 @@ def test_a_steady_current_gives_the_steady_solvers_field_at_every_time():
     assert (away & (exact < t[-1] - t[0] - 1.0)).sum() > 0.5 * away.sum()
     shear = (0.4 + 0.02 * X, 0.1 + 0.0 * X)
     t, T, info = solve_unsteady(UnsteadyGrid(xs, ys, lambda s: shear, V, goal, 0.0, 40.0))
-    steady, _ = solve_zermelo(ZermeloGrid(xs, ys, *shear, V, goal), tol=1e-7)
+    steady, _ = solve_zermelo(ZermeloGrid(xs, ys, *shear, V, goal), tol=SWEEP_TOL)
     np.testing.assert_array_equal(T[-1], steady)
     for k in range(len(t)):
         own = away & (steady < t[-1] - t[k] - 1.0)

@@ -31,7 +31,7 @@ from ..checks import number
 from ..errors import ScenarioError
 from ..world.gridded import grid_fields
 from .hjb import interpolate, solve_zermelo
-from .problem import UNREACHABLE, ZermeloGrid
+from .problem import SWEEP_TOL, UNREACHABLE, ZermeloGrid
 from .unsteady import UnsteadyGrid, solve_unsteady, time_spline
 from ..world.splines import spline_function
 from .grid import default_bounds, grid_spacing
@@ -237,7 +237,7 @@ class TimeToGo:
         return fig
 
 
-def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = 1e-7,
+def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: float = SWEEP_TOL,
                knowledge_scale: float = 1.0, speed: float | None = None,
                time_span: float | None = None) -> TimeToGo:
     """The :class:`TimeToGo` of ``scenario`` on a grid of spacing ``resolution`` [m]
@@ -247,7 +247,8 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     as a running cost (:func:`obstacle_cost`) and its islands blocked.  ``speed``
     [m/s] replaces the vehicle's :func:`sustained_speed` (one speed, every heading).
 
-    A current that changes in time gives the unsteady field T(x, y, t)
+    The sweeps stop when a sweep changes no reachable T by more than ``tol`` (1 + max T)
+    (default SWEEP_TOL).  A current that changes in time gives the unsteady field T(x, y, t)
     (:func:`apf_ocp.zermelo.unsteady.solve_unsteady`) over t in [0, ``time_span``] [s]
     (default: SPAN_CROSSINGS start-to-goal crossings at the field's speed, net of the
     fastest current at the start and the goal, at least one)."""

@@ -11,6 +11,11 @@ from ..errors import ScenarioError
 
 #: a value this large is "unreachable" (kept finite so interpolation stays finite)
 UNREACHABLE = 1e9
+#: the sweeps' default stopping tolerance (relative: a sweep that changes no reachable T by more than
+#: SWEEP_TOL (1 + max T) is the last).  On the Table 3.1 field (201 x 165 nodes, T up to 40 s) 1e-6 leaves
+#: at most 3.7e-5 s against a 1e-10 solve, far below the grid's own error (about 1e-3 s), in 10 fine and
+#: 8 coarse sweeps; 1e-7 took 11 and 8 sweeps (13 % more CPU) for 3.8e-6 s
+SWEEP_TOL = 1e-6
 
 
 @dataclass

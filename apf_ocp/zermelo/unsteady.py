@@ -60,7 +60,7 @@ import numpy as np
 
 from ..world.splines import not_a_knot, pad_axis, pad_values, spline_coefficients
 from .hjb import solve_zermelo
-from .problem import UNREACHABLE, ZermeloGrid, uniform_time
+from .problem import SWEEP_TOL, UNREACHABLE, ZermeloGrid, uniform_time
 
 #: headings tried per node per slice (the best is refined by a parabola through it and its neighbours)
 HEADINGS = 48
@@ -177,7 +177,7 @@ def _bilinear(flat, width, height, fx, fy):
     return np.minimum(low + sy * (t01 + sx * (t11 - t01) - low), UNREACHABLE)
 
 
-def solve_unsteady(grid: UnsteadyGrid, tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray, dict]:
+def solve_unsteady(grid: UnsteadyGrid, tol: float = SWEEP_TOL) -> tuple[np.ndarray, np.ndarray, dict]:
     """(t (nt,) [s], T (nt, ny, nx) [s], info): the kept slices of the module docstring
     (t[0] = t0, t[-1] = t1; UNREACHABLE where the goal cannot be reached).  info: "steps",
     "tau", "stride", the latest slice's steady "sweeps", "converged" (its sweeps settled),
