@@ -141,7 +141,7 @@ def test_the_feet_computed_in_c_are_numpys(cached):
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     library = kernel.load()
     table = hjb.speed_table(grid)
-    cone = hjb.factored_cone(grid, table)
+    cone = hjb.factored_cone(grid)
     assert cone["on"]  # the anisotropic boat's slowest speed beats the current at the goal: T0 factored out
     for axis in (0, 1):
         ours = hjb._feet(grid, axis, cone)
@@ -230,3 +230,20 @@ def test_the_factored_first_order_solve_is_the_same_in_both_paths(name, cached, 
     reach = T_n < UNREACHABLE / 2
     assert np.array_equal(reach, T_c < UNREACHABLE / 2) and reach.mean() > 0.5
     assert np.max(np.abs(T_c[reach] - T_n[reach]) / T_n[reach].clip(1e-3)) <= 1e-9
+
+
+def test_the_diamond_angle_is_monotone_in_the_angle_and_its_table_is_the_speed_there():
+    """T0's direction (hjb.diamond_angle: no atan2) runs 0 -> 4 once round the circle, and the cone's
+    speed table holds the speed function at the table's directions (linear in between)."""
+    theta = np.linspace(-math.pi + 1e-9, math.pi - 1e-9, 2001)
+    p = hjb.diamond_angle(np.cos(theta), np.sin(theta))
+    shifted = np.mod(p - 2.0, 4.0)  # from theta = -pi, where p is 2: increasing all the way round
+    assert np.all(np.diff(shifted) > 0) and 0 <= p.min() and p.max() <= 4
+    assert [float(hjb.diamond_angle(*d)) for d in ((1, 0), (0, 1), (-1, 0), (0, -1), (0, 0))] == [0, 1, 2, 3, 0]
+    grid = anisotropic_grid()
+    table = hjb.cone_speed_table(grid)
+    n = table.size - 1
+    for j in (0, 1, 777, n // 4, n // 2 + 3, n - 1):
+        q = 4.0 * j / n
+        x, y = [(1 - q, q), (1 - q, 2 - q), (q - 3, 2 - q), (q - 3, q - 4)][min(int(q), 3)]
+        assert math.isclose(float(hjb.diamond_speed(table, q)), float(grid.speed_of(math.atan2(y, x))), rel_tol=1e-12)

@@ -113,8 +113,8 @@ def test_factoring_the_cone_makes_a_uniform_current_nearly_exact(monkeypatch):
     factored = np.max(np.abs(T[far] - exact[far]) / exact[far])
     real = hjb.factored_cone
 
-    def no_cone(grid, table):
-        cone = real(grid, table)
+    def no_cone(grid):
+        cone = real(grid)
         return dict(cone, on=False, nodes=np.zeros_like(cone["nodes"]))
     monkeypatch.setattr(hjb, "factored_cone", no_cone)
     T, off = solve_zermelo(grid, tol=1e-11, extrapolate=False)
@@ -127,11 +127,11 @@ def test_the_cone_is_the_uniform_current_time_and_off_for_a_current_as_fast_as_t
     x = np.linspace(0.0, 10.0, 41)
     X, Y = np.meshgrid(x, x)
     grid = ZermeloGrid(x, x, np.full(X.shape, 0.3), np.full(X.shape, 0.1), 1.0, (7.0, 8.0))
-    cone = hjb.factored_cone(grid, hjb.speed_table(grid))
+    cone = hjb.factored_cone(grid)
     assert cone["on"]
     np.testing.assert_allclose(cone["nodes"], hjb.uniform_time(grid.speed_of, grid.goal, X, Y, grid.u, grid.v), rtol=1e-12, atol=1e-12)
     fast = ZermeloGrid(x, x, np.full(X.shape, 1.0), np.zeros(X.shape), 1.0, (7.0, 8.0))
-    cone = hjb.factored_cone(fast, hjb.speed_table(fast))
+    cone = hjb.factored_cone(fast)
     assert not cone["on"] and np.all(cone["nodes"] == 0.0)
     T, info = solve_zermelo(fast, extrapolate=False)
     assert not info["cone"] and info["converged"]

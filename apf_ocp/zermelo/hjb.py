@@ -15,7 +15,8 @@ is not smooth there, and its bilinear error spoils the order, so every foot valu
     T(foot) = T0(foot) + bilinear(T - T0)(foot) = bilinear(T)(foot) + [T0(foot) - bilinear(T0)(foot)],
 
 T0 (:func:`cone_time`) the exact time to the goal in a uniform current equal to the current at
-the goal (bilinear there), at the speed V(heading to the goal).  The bracket does not depend on
+the goal (bilinear there), at the speed V in the direction to the goal (read, without atan2, from a
+table over :func:`diamond_angle`).  The bracket does not depend on
 T: it is added to the 48 feet's stored step costs and computed at the refined heading's foot
 (0 for a foot off the grid).  The identity holds for any T, so with a running cost (T is then not
 a time) and with islands the scheme stays the same dynamic programming, only the interpolated part
@@ -46,7 +47,7 @@ The sweeps run in the compiled kernel (``sweeps.c``, built by :mod:`.kernel`: th
 the same operations in the same order, no fused multiply-add), or, without a C compiler or
 with ``APF_OCP_HJB_KERNEL=numpy``, in NumPy (:func:`_numpy_sweeps`, one vectorized update
 per line, 6-9x slower).  The two agree to the last bits of sin and cos (NumPy's and the
-C library's, and atan2 in T0), tested to 1e-9.  The scheme is monotone and consistent, so it
+C library's), tested to 1e-9.  The scheme is monotone and consistent, so it
 converges to the viscosity solution, with first-order error in the grid spacing
 (:func:`solve_first_order`; the cone factored out, a clean c h: Betts's error halves with h).
 Nodes within two cells of the goal start from the exact time in their own (locally uniform)
@@ -73,6 +74,8 @@ HEADINGS = 48
 MAX_CELLS = 4.0
 #: intervals of the speed table the refined heading's speed is interpolated in (:func:`speed_table`)
 SPEED_TABLE = 4096
+#: intervals of the table of speeds over the diamond angle that T0 reads (:func:`cone_speed_table`)
+DIAMOND_TABLE = 4096
 
 
 def _blend(t00, t10, t01, t11, sx, sy):
@@ -114,33 +117,67 @@ def tabulated_speed(table, theta):
     return table[i] + w * (table[i + 1] - table[i])
 
 
-def factored_cone(grid, table) -> dict:
+def diamond_angle(dx, dy):
+    """The direction of (dx, dy) as a position p in [0, 4] on the diamond |x| + |y| = 1, counter-clockwise
+    from (1, 0) (p = 1 at (0, 1), 2 at (-1, 0), 3 at (0, -1)): monotone in the angle, one division and
+    no atan2 (the kernel's ``diamond_angle``, operation for operation); 0 for (0, 0)."""
+    dx, dy = np.asarray(dx, float), np.asarray(dy, float)
+    s = np.abs(dx) + np.abs(dy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        up = np.where(dx >= 0, dy / s, 1.0 + (-dx) / s)
+        down = np.where(dx < 0, 2.0 + (-dy) / s, 3.0 + dx / s)
+        return np.where(s > 0, np.where(dy >= 0, up, down), 0.0)
+
+
+def cone_speed_table(grid) -> np.ndarray:
+    """The boat's speed [m/s] at the DIAMOND_TABLE + 1 directions p = 4 j / DIAMOND_TABLE of
+    :func:`diamond_angle`: the speeds T0 (:func:`cone_time`) interpolates in."""
+    p = np.linspace(0.0, 4.0, DIAMOND_TABLE + 1)
+    x = np.select([p < 1, p < 2, p < 3], [1 - p, 1 - p, p - 3], p - 3)  # the diamond's point at p
+    y = np.select([p < 1, p < 2, p < 3], [p, 2 - p, 2 - p], p - 4)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(grid.speed_of(np.arctan2(y, x)), float), p.shape))
+
+
+def diamond_speed(table, p):
+    """The speed [m/s] at diamond positions ``p`` in [0, 4], linear between the entries of
+    :func:`cone_speed_table` (the kernel's ``diamond_speed``, operation for operation)."""
+    n = table.size - 1
+    position = np.asarray(p, float) * (n / 4.0)
+    i = np.clip(np.floor(position).astype(np.int64), 0, n - 1)
+    return table[i] + (position - i) * (table[i + 1] - table[i])
+
+
+def factored_cone(grid) -> dict:
     """What factors the goal's cone out of T (module docstring): {"on", "goal" (gx, gy) [m],
-    "current" (cu, cv) [m/s], the current bilinearly interpolated at the goal, "nodes" T0 at
-    the nodes (ny, nx) [s]}.  "on" is False (T0 = 0, no correction) when the current at the
-    goal is as fast as the boat's slowest speed in ``table`` (a = V^2 - |c|^2 <= 1e-12 m^2/s^2
-    for some heading: T0 undefined upstream)."""
+    "current" (cu, cv) [m/s], the current bilinearly interpolated at the goal, "speeds"
+    (:func:`cone_speed_table`), "nodes" T0 at the nodes (ny, nx) [s]}.  "on" is False (T0 = 0,
+    no correction) when the current at the goal is as fast as the boat's slowest speed in
+    "speeds" (a = V^2 - |c|^2 <= 1e-12 m^2/s^2 for some direction: T0 undefined upstream)."""
     x0, y0, hx, hy = grid.x[0], grid.y[0], grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     gx, gy = float(grid.goal[0]), float(grid.goal[1])
     cu, cv = (float(interpolate(c, x0, y0, hx, hy, np.array([gx]), np.array([gy]))[0]) for c in (grid.u, grid.v))
-    cone = {"on": float(np.min(table)) ** 2 - (cu * cu + cv * cv) > 1e-12, "goal": (gx, gy), "current": (cu, cv)}
+    speeds = cone_speed_table(grid)
+    cone = {"on": float(np.min(speeds)) ** 2 - (cu * cu + cv * cv) > 1e-12, "goal": (gx, gy), "current": (cu, cv),
+            "speeds": speeds}
     X, Y = np.meshgrid(grid.x, grid.y)
-    cone["nodes"] = np.ascontiguousarray(cone_time(cone, table, X, Y))
+    cone["nodes"] = np.ascontiguousarray(cone_time(cone, X, Y))
     return cone
 
 
-def cone_time(cone, table, px, py):
+def cone_time(cone, px, py):
     """T0 [s] at the points (px, py) [m]: the least root of |d - c T| = V T, the goal d away in
-    the goal's current c (``cone``), V the speed (``table``, :func:`tabulated_speed`) at the
-    heading from the point to the goal, as :func:`uniform_time` but c fixed; 0 when the cone is
-    off.  (-b + sqrt(b^2 + a d^2)) / a for b <= 0, d^2 / (b + sqrt(...)) for b > 0 (no cancellation;
-    the kernel's ``cone_time``, operation for operation)."""
+    the goal's current c (``cone``), V the speed in the direction from the point to the goal
+    (the cone's "speeds", :func:`diamond_speed` at its :func:`diamond_angle`), as
+    :func:`uniform_time` but c fixed; 0 when the cone is off.  (-b + sqrt(b^2 + a d^2)) / a for
+    b <= 0, d^2 / (b + sqrt(...)) for b > 0 (no cancellation; the kernel's ``cone_time``,
+    operation for operation).  Any smooth T0 factors the cone out exactly (module docstring):
+    this one needs no atan2 (a quarter of the sailboat field's time went to it)."""
     px, py = np.asarray(px, float), np.asarray(py, float)
     if not cone["on"]:
         return np.zeros(np.broadcast(px, py).shape)
     (gx, gy), (cu, cv) = cone["goal"], cone["current"]
     dx, dy = gx - px, gy - py
-    V = tabulated_speed(table, np.arctan2(dy, dx))
+    V = diamond_speed(cone["speeds"], diamond_angle(dx, dy))
     a = V * V - (cu * cu + cv * cv)
     b, d2 = dx * cu + dy * cv, dx * dx + dy * dy
     root = np.sqrt(b * b + a * d2)
@@ -170,7 +207,7 @@ def _candidates(T, grid, table, cone, rows, cols, theta, axis):
     ny, nx = T.shape
     fx, fy = (px - grid.x[0]) / hx, (py - grid.y[0]) / hy
     inside = np.isfinite(fx) & np.isfinite(fy) & (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
-    correction = np.where(inside, cone_time(cone, table, px, py)
+    correction = np.where(inside, cone_time(cone, px, py)
                           - interpolate(cone["nodes"], grid.x[0], grid.y[0], hx, hy, px, py), 0.0)
     return (tau * grid.cost[rows, cols] + correction) + interpolate(T, grid.x[0], grid.y[0], hx, hy, px, py)
 
@@ -202,7 +239,7 @@ def _feet(grid, axis, cone):
     nodes = cone["nodes"].reshape(-1)
     c = j * nx + i
     with np.errstate(invalid="ignore"):
-        correction = cone_time(cone, speed_table(grid), px, py) - _blend(nodes[c], nodes[c + 1], nodes[c + nx],
+        correction = cone_time(cone, px, py) - _blend(nodes[c], nodes[c + 1], nodes[c + nx],
                                                                           nodes[c + nx + 1], sx, sy)
     tau = np.where(valid, tau * grid.cost[..., None] + correction, UNREACHABLE)  # the cost of the step
     return {"tau": tau, "corner": j * nx + i, "sx": sx, "sy": sy, "nx": nx}
@@ -345,7 +382,7 @@ def solve_first_order(grid: ZermeloGrid, tol: float = 1e-9, max_sweeps: int = 20
     # diagonals long at the boat's slowest speed
     speeds = grid.speed_of(np.linspace(0.0, 2 * math.pi, 73))
     cutoff = 20.0 * math.hypot(x[-1] - x[0], y[-1] - y[0]) / max(float(np.min(speeds)), 1e-3 * float(np.max(speeds)))
-    cone = factored_cone(grid, speed_table(grid))
+    cone = factored_cone(grid)
     library = kernel.load()
     if library is not None:
         sweeps, change = _compiled_sweeps(library, T, grid, cone, fixed, tol, cutoff, max_sweeps)

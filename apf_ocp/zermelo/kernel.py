@@ -166,8 +166,11 @@ def load():
 
 
 def _cone_arrays(cone):
-    """``hjb.factored_cone``'s dict as the kernel's arrays: [on, goal x, goal y, current u, current v], T0 at the nodes."""
-    flags = np.array([1.0 if cone["on"] else 0.0, *cone["goal"], *cone["current"]], dtype=np.float64)
+    """``hjb.factored_cone``'s dict as the kernel's arrays: [on, goal x, goal y, current u, current v, n,
+    the n + 1 speeds of the diamond-angle table], T0 at the nodes."""
+    speeds = np.asarray(cone["speeds"], dtype=np.float64)
+    flags = np.array([1.0 if cone["on"] else 0.0, *cone["goal"], *cone["current"], speeds.size - 1, *speeds],
+                     dtype=np.float64)
     return flags, np.ascontiguousarray(cone["nodes"], dtype=np.float64)
 
 

@@ -6,7 +6,8 @@
  * apf_zermelo_feet:   for one sweep axis, each node and each of the nh headings, the step tau [s]
  *                     (times the running cost) plus the goal's cone correction T0(foot) - bilinear T0
  *                     (T0 the uniform-current time in the goal's current, hjb.factored_cone; cone =
- *                     {on, goal x, goal y, current u, current v}, cone_nodes T0 at the nodes), the
+ *                     {on, goal x, goal y, current u, current v, n, the n + 1 speeds over the diamond
+ *                     angle}, cone_nodes T0 at the nodes), the
  *                     foot's bilinear corner (flat index) and weights;
  *                     the rule of hjb._feet, written out in the same operations, stored line by
  *                     line along the sweep: (ny, nx, nh) for rows (axis 0), (nx, ny, nh) for columns.
@@ -61,27 +62,38 @@ static double speed_at(const double *table, int64_t ntable, double table_scale, 
     return table[i] + w * (table[i + 1] - table[i]);
 }
 
-/* whether the table's speeds are all one (a boat as fast at every heading): speed_at is then table[0] for
- * every heading, exactly, and cone_time skips the heading's atan2 */
-static int uniform_table(const double *table, int64_t ntable)
+/* the direction of (dx, dy) as a position in [0, 4] on the diamond |x| + |y| = 1 (hjb.diamond_angle) */
+static double diamond_angle(double dx, double dy)
 {
-    int64_t i;
-    for (i = 1; i <= ntable; i++)
-        if (table[i] != table[0])
-            return 0;
-    return 1;
+    double s = fabs(dx) + fabs(dy);
+    if (!(s > 0))
+        return 0.0;
+    if (dy >= 0)
+        return dx >= 0 ? dy / s : 1.0 + (-dx) / s;
+    return dx < 0 ? 2.0 + (-dy) / s : 3.0 + dx / s;
+}
+
+/* the speed [m/s] at diamond position p, linear in the cone's table of n + 1 speeds at 4 j / n
+ * (cone = {on, gx, gy, cu, cv, n, speeds...}; hjb.diamond_speed); a table of one speed: that speed */
+static double diamond_speed(const double *cone, double p)
+{
+    int64_t n = (int64_t)cone[5], i;
+    const double *table = cone + 6;
+    double position = p * ((double)n / 4.0);
+    i = (int64_t)floor(position);
+    i = i < 0 ? 0 : (i > n - 1 ? n - 1 : i);
+    return table[i] + (position - (double)i) * (table[i + 1] - table[i]);
 }
 
 /* T0 [s] at (px, py): the least root of |d - c T| = V T in the goal's current (hjb.cone_time); 0 when off */
-static double cone_time(const double *cone, const double *table, int64_t ntable, double table_scale, int uniform,
-                        double px, double py)
+static double cone_time(const double *cone, double px, double py)
 {
     double dx, dy, speed, a, b, d2, root;
     if (!(cone[0] > 0))
         return 0.0;
     dx = cone[1] - px;
     dy = cone[2] - py;
-    speed = uniform ? table[0] : speed_at(table, ntable, table_scale, atan2(dy, dx));
+    speed = diamond_speed(cone, diamond_angle(dx, dy));
     a = speed * speed - (cone[3] * cone[3] + cone[4] * cone[4]);
     b = dx * cone[3] + dy * cone[4];
     d2 = dx * dx + dy * dy;
@@ -113,7 +125,6 @@ void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
                       double *tau, int64_t *corner, double *sx, double *sy)
 {
     int64_t row, col, h;
-    int uniform = uniform_table(table, ntable);
     for (row = 0; row < ny; row++) {
         for (col = 0; col < nx; col++) {
             int64_t node = row * nx + col, slot = axis == 0 ? node : col * ny + row;
@@ -128,7 +139,7 @@ void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
                 px = x[col] + t * gx;
                 py = y[row] + t * gy;
                 if (g > 1e-9 && stencil((px - x[0]) / hx, (py - y[0]) / hy, nx, ny, &corner[k], &sx[k], &sy[k])) {
-                    double correction = cone_time(cone, table, ntable, table_scale, uniform, px, py)
+                    double correction = cone_time(cone, px, py)
                                         - blend(cone_nodes, corner[k], nx, sx[k], sy[k]);
                     tau[k] = t * cost[node] + correction;
                 } else {  /* hjb._feet: the stencil of the point (0, 0), never used */
@@ -148,7 +159,6 @@ typedef struct {
     const int64_t *corner[2];
     const double *table;
     double table_scale, hx, hy, reach, step;
-    int uniform;  /* uniform_table(table) */
 } Problem;
 
 /* cost tau + T(foot) at the refined heading theta from node (row, col), across axis, T(foot) factored
@@ -169,7 +179,7 @@ static double candidate(const Problem *p, const double *T, int64_t row, int64_t 
     py = p->y[row] + t * gy;
     if (stencil((px - p->x[0]) / p->hx, (py - p->y[0]) / p->hy, p->nx, p->ny, &corner, &sx, &sy)) {
         value = blend(T, corner, p->nx, sx, sy);
-        correction = cone_time(p->cone, p->table, p->ntable, p->table_scale, p->uniform, px, py)
+        correction = cone_time(p->cone, px, py)
                      - blend(p->cone_nodes, corner, p->nx, sx, sy);
     }
     return (t * p->cost[node] + correction) + value;
@@ -254,7 +264,7 @@ int64_t apf_zermelo_sweeps(int64_t nx, int64_t ny, int64_t nh,
     p.cone = cone; p.cone_nodes = cone_nodes;
     p.tau[0] = row_tau; p.corner[0] = row_corner; p.sx[0] = row_sx; p.sy[0] = row_sy;
     p.tau[1] = col_tau; p.corner[1] = col_corner; p.sx[1] = col_sx; p.sy[1] = col_sy;
-    p.table = table; p.table_scale = table_scale; p.uniform = uniform_table(table, ntable); p.hx = hx; p.hy = hy; p.reach = reach; p.step = step;
+    p.table = table; p.table_scale = table_scale; p.hx = hx; p.hy = hy; p.reach = reach; p.step = step;
     changed[0] = stamps; changed[1] = stamps + ny; updated[0] = stamps + ny + nx; updated[1] = stamps + 2 * ny + nx;
     for (i = 0; i < ny + nx; i++) {
         stamps[i] = 1;           /* changed: every line at the start */
