@@ -247,11 +247,10 @@ def time_to_go(scenario, resolution: float | None = None, bounds=None, tol: floa
     as a running cost (:func:`obstacle_cost`) and its islands blocked.  ``speed``
     [m/s] replaces the vehicle's :func:`sustained_speed` (one speed, every heading).
 
-    The sweeps stop when a sweep changes no reachable T by more than ``tol`` (1 + max T)
-    (default SWEEP_TOL).  A current that changes in time gives the unsteady field T(x, y, t)
-    (:func:`apf_ocp.zermelo.unsteady.solve_unsteady`) over t in [0, ``time_span``] [s]
-    (default: SPAN_CROSSINGS start-to-goal crossings at the field's speed, net of the
-    fastest current at the start and the goal, at least one)."""
+    The sweeps stop when one changes no reachable T by more than ``tol`` (1 + max T).  A current
+    that changes in time gives the unsteady field T(x, y, t) (:func:`.unsteady.solve_unsteady`) over
+    t in [0, ``time_span``] [s] (default: SPAN_CROSSINGS start-to-goal crossings at the field's
+    speed, net of the fastest current at the start and the goal, at least one)."""
     if speed is None:
         speed, speed_function = sustained_speed(scenario)
     else:
