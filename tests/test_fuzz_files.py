@@ -352,10 +352,10 @@ def valid_doc(draw):
     if solvers["hybrid"]:
         hybrid["solver"] = solvers["hybrid"]
     # the default terminal (time_to_go) builds a field and a capture OCP per file: a quarter of the
-    # files keep it, so the 500 stay within minutes.  Not with fatrop: on an ill-conditioned
-    # time-to-go NLP (jacobian entries 1e6) fatrop 1.1.8 loops inside one iteration, whatever its
-    # max_iter (docs/hybrid.md, limits observed), and the run never returns
-    if solvers["hybrid"] == "fatrop" or draw(st.floats(0, 1)) < 0.75:
+    # files keep it, so the 500 stay within minutes; fatrop among them (its terminal rows are scaled
+    # into (-1, 1), terminal.stop_row: unscaled, their Jacobian entries of 1e6 off a field's cliff kept
+    # fatrop 1.1.8 inside one iteration's inertia correction, and the run never returned)
+    if draw(st.floats(0, 1)) < 0.75:
         hybrid["terminal"] = "apf"
     doc["hybrid"] = hybrid
     return doc, method

@@ -21,7 +21,9 @@ formulation's, and the constraints that come with it.
     to the goal, where the field's gradient is undefined, smoothed at the goal itself;
   * terminal constraints, at TIME_TO_GO_BRAKE of each deceleration: the state at the
     horizon's end can still stop before the goal on the line (s |s| <= 2 a- d), against its
-    velocity near it, and before either bank.
+    velocity near it, and before either bank; a vehicle slow to stop (:func:`slow_to_stop`) can
+    still stop or steer past each island, and a motorboat slow to stop bounds its whole speed by d
+    instead of s.  Each row is scaled to (-1, 1) (:func:`stop_row`).
 
   V is the field's speed, TERMINAL_SPEED_FACTOR of a rest-to-rest crossing's peak speed
   (:func:`terminal_speed`).  The end game is the capture OCP (capture.py).
@@ -50,8 +52,14 @@ GOAL_BLEND = 3.0
 #: the distance to the goal is sqrt(|g - r|^2 + (GOAL_SMOOTHING cells)^2): the cost's square root
 #: of it would otherwise have an infinite slope at the goal, where a plan that reaches it ends
 GOAL_SMOOTHING = 0.1
-#: the island rows (:func:`island_stop_row`) apply when the vehicle's stopping time exceeds this many horizons
-ISLAND_STOP_HORIZONS = 6.0
+#: a vehicle whose stopping time from the field's speed exceeds this many horizons is slow to stop
+#: (:func:`slow_to_stop`): it gets the island rows, and a motorboat bounds its whole speed by the distance to go
+SLOW_STOP_HORIZONS = 6.0
+#: the lateral acceleration an island row's dodge may count on, as a fraction of the vehicle's: braking
+#: for the goal along the field's heading at TIME_TO_GO_BRAKE (0.8) leaves sqrt(1 - 0.8^2) = 0.6 across it
+ISLAND_DODGE = 0.6
+#: every terminal row v|v| - R (R = 2 a d) is divided by v^2 + |R| + ROW_FLOOR [m^2/s^2] (:func:`stop_row`)
+ROW_FLOOR = 1e-2
 #: island and unreachable nodes are filled for the terminal's spline as T on the nearest reachable node
 #: plus this many times the travel time at the field's speed (:func:`filled_field`)
 FILL_SLOPE = 2.0
@@ -162,6 +170,24 @@ def stopping_time(scenario) -> float:
     return terminal_speed(scenario) / brake
 
 
+def slow_to_stop(scenario) -> bool:
+    """True when :func:`stopping_time` exceeds SLOW_STOP_HORIZONS horizons: the horizon then sees too little
+    of the way to stop (tidal_strait.toml's 0.4 m/s^2 motorboat: 11.9; the thesis motorboat 5.4, the Table 3.1
+    sailboat 4.2, island.toml 5.4)."""
+    return stopping_time(scenario) > SLOW_STOP_HORIZONS * scenario.hybrid.horizon
+
+
+def stop_row(square, reach, scale=None):
+    """(square - reach) / (scale + |reach| + ROW_FLOOR) (SX): a stopping condition square <= reach
+    (v|v| <= 2 a d, [m^2/s^2]) scaled into (-1, 1), ``scale`` >= |square| (default |square|).  It is
+    <= 0 exactly where square <= reach, and at the boundary its gradient is the unscaled row's over a
+    positive factor, so the feasible set and a linearisation at the boundary are those of the unscaled
+    row.  Unscaled, the rows reached 1e5 with Jacobian entries of 1e6 off a field's cliff (a current
+    faster than the boat), where fatrop 1.1.8's inertia correction never ended (tests/test_fuzz_files.py)."""
+    scale = ca.fabs(square) if scale is None else scale
+    return (square - reach) / (scale + ca.fabs(reach) + ROW_FLOOR)
+
+
 class TimeToGoTerms:
     """The terminal state's distance, closing speed and heading from the field (SX).  The
     cost and the constraints share one instance, so the NLP evaluates the field once."""
@@ -238,21 +264,48 @@ def terminal_cost(scenario, planner, relaxation=None, terms=None):
 
 
 def island_stop_row(scenario, island, r, v, relaxation=None):
-    """v_n |v_n| - 2 eta a_n (c - m) <= 0 (SX): the ground velocity's approach to ``island``, v_n =
-    -v . n (n the outward normal of its level set at r), can still be stopped at TIME_TO_GO_BRAKE (eta)
-    of the best deceleration a_n along -n before the shore grown by ``island_margin`` m (c the island's
-    clearance, a lower bound of the distance [m]).  The bank rows' analogue: the 2 s horizon sees a
-    shore only once it is within reach, while a fast boat of little thrust (0.4 m/s^2 at 10 m/s turns
-    on a 250 m radius) must start to turn long before (tidal_strait.toml).  A velocity along the shore
-    is not restricted; one aimed past the island is (its normal part): conservative.  Measured: a row
-    on the part of v aimed into the island's cone alone kept the boat just as fast and failed the same way."""
-    A, c0 = ca.DM(island.matrix), ca.DM(island.center)
+    """min(stop, dodge) <= 0 (SX): the ground velocity v at r can still either stop its approach to
+    ``island`` or steer past it before the shore grown by ``island_margin`` m, both rows scaled into (-1, 1)
+    (:func:`stop_row`):
+
+    * stop: v_n |v_n| <= 2 eta a_n gap, v_n = -v . n the approach along the outward normal n of the
+      island's level set at r, a_n the best acceleration along n, eta = TIME_TO_GO_BRAKE, gap the clearance
+      less the margin [m] (the bank rows' analogue);
+    * dodge: in the island's unit-circle coordinates q = A (r - c), w = A v, the straight line q + w t
+      passes the centre at the miss distance b and enters the grown disc (radius rho = 1 + margin / its
+      smaller semi-axis) after the distance s_e; a lateral acceleration of 2 (rho - b) |w|^2 / s_e^2 away
+      from the centre moves it by rho - b by then.  The row is that acceleration in metres against
+      ISLAND_DODGE of the vehicle's best one along it; met when the line misses the disc or leaves it.
+
+    The 2 s horizon sees a shore only once it is within reach, while a fast boat of little thrust
+    (0.4 m/s^2 at 10 m/s turns on a 250 m radius) must start to turn or brake long before
+    (tidal_strait.toml).  The stop row alone braked the boat where the OCP passes the islands at speed
+    (t_f 1.21x the OCP's there, and 1.15x with a 4 s horizon; island.toml with the row on: 1.17x); a boat
+    that can still steer past keeps its speed."""
+    vehicle, margin = scenario.vehicle, scenario.mission.island_margin
+    A_np = np.asarray(island.matrix, float)
+    A, c0, A_inv = ca.DM(A_np), ca.DM(island.center), ca.DM(np.linalg.inv(A_np))
     outward = ca.mtimes(A.T, ca.mtimes(A, r - c0))
     normal = outward / ca.sqrt(ca.sumsqr(outward) + 1e-12)
     approach = -ca.dot(v, normal)
-    a = scenario.vehicle.braking_accel(-normal, relaxation) * TIME_TO_GO_BRAKE
-    gap = island.clearance(r) - scenario.mission.island_margin
-    return approach * ca.sqrt(approach ** 2 + 1e-4) - 2 * a * gap
+    a_n = vehicle.braking_accel(-normal, relaxation) * TIME_TO_GO_BRAKE
+    stop = stop_row(approach * ca.sqrt(approach ** 2 + 1e-4), 2 * a_n * (island.clearance(r) - margin),
+                    approach ** 2)
+    rho = 1.0 + margin / island.size
+    q, w = ca.mtimes(A, r - c0), ca.mtimes(A, v)
+    speed2 = ca.sumsqr(w)
+    w_hat = w / ca.sqrt(speed2 + 1e-12)
+    along = -ca.dot(q, w_hat)                       # ahead to the centre's foot on the line [unit radii]
+    closest = q + along * w_hat                     # the line's nearest point to the centre
+    miss = ca.sqrt(ca.sumsqr(closest) + 1e-12)
+    entry = along - ca.sqrt(ca.fmax(rho ** 2 - miss ** 2, 0))  # ahead to the grown disc along the line
+    across = closest + 1e-3 * ca.vertcat(-w_hat[1], w_hat[0])  # away from the centre (head-on: to the left)
+    side = ca.mtimes(A_inv, across / ca.sqrt(ca.sumsqr(across)))  # ... in metres per unit radius
+    side_norm = ca.sqrt(ca.sumsqr(side) + 1e-12)
+    a_side = vehicle.braking_accel(-side / side_norm, relaxation) * ISLAND_DODGE  # best along +side
+    need = 2 * (rho - miss) * speed2 / ca.fmax(entry, 1e-3) ** 2 * side_norm    # [m/s^2]
+    dodge = ca.if_else(ca.logic_and(miss < rho, along > 0), (need - a_side) / (need + ca.fabs(a_side) + 1e-9), -1)
+    return ca.fmin(stop, dodge)
 
 
 def terminal_constraints(scenario, planner, relaxation=None, terms=None):
@@ -260,23 +313,36 @@ def terminal_constraints(scenario, planner, relaxation=None, terms=None):
     if scenario.hybrid.terminal != "time_to_go":
         return None
     terms = terms or TimeToGoTerms(scenario, planner, relaxation)
-    # the island rows for a boat that takes more than ISLAND_STOP_HORIZONS horizons to stop from the field's
-    # speed (tidal_strait.toml: 11.9); on island.toml (5.4) they cost 12% of t_f, and the horizon sees enough
-    slow = stopping_time(scenario) > ISLAND_STOP_HORIZONS * scenario.hybrid.horizon
+    # a boat slow to stop (tidal_strait.toml: 11.9 horizons) gets the island rows; on island.toml (5.4) the
+    # horizon sees enough, and the thesis files keep their rows
+    slow = slow_to_stop(scenario)
     islands = scenario.islands if slow else ()
+    # the speed row replaces the closing row for a motorboat, whose thrust brakes as hard against v as along n;
+    # the sailboat's set does not (sailboat_ferry.toml, 7.7 horizons, with it: not converged at 26.5 m/s)
+    speed_row = slow and not scenario.vehicle.sails
 
     def g(xN, p):
         q = terms(xN, p)
         a, d, s, r, v = q["brake"], q["distance"], q["closing"], q["r"], q["ground"]
         speed = ca.sqrt(ca.sumsqr(v) + 1e-2)  # smooth at rest
         against = scenario.vehicle.braking_accel(v / speed, relaxation) * TIME_TO_GO_BRAKE
-        rows = [s * ca.sqrt(s ** 2 + 1e-4) - 2 * a * d,          # it can stop before the goal
-                q["blend"] * (ca.sumsqr(v) - 2 * against * d)]   # ... in every direction near it
+        whole = stop_row(ca.sumsqr(v), 2 * against * d)  # it can stop before d in every direction
+        if speed_row:
+            # s|s| <= 2 a- d along the field's heading n is not kept by braking where n turns (round an island,
+            # across a shear): closing at 10 m/s, a turn of n on a 1 km radius adds 0.1 m/s^2 to ds/dt, more
+            # than the 0.2 a- the row's margin leaves a 0.4 m/s^2 boat, which rode it past the point of no
+            # return (tidal_strait.toml).  Braking against v always keeps |v|^2 <= 2 eta a d, and it implies
+            # the closing row (s <= |v| where |V grad T| <= 1).
+            rows = [whole]
+        else:
+            rows = [stop_row(s * ca.sqrt(s ** 2 + 1e-4), 2 * a * d, s ** 2),  # it can stop before the goal
+                    q["blend"] * whole]                                       # ... in every direction near it
         if scenario.width is not None:                           # ... and before either bank
             vy = v[1] * ca.sqrt(v[1] ** 2 + 1e-4)
             north, south = (scenario.vehicle.braking_accel(ca.DM(e), relaxation) * TIME_TO_GO_BRAKE
                             for e in ([0.0, 1.0], [0.0, -1.0]))
-            rows += [vy - 2 * north * (scenario.width - r[1]), -vy - 2 * south * r[1]]
+            rows += [stop_row(vy, 2 * north * (scenario.width - r[1]), v[1] ** 2),
+                     stop_row(-vy, 2 * south * r[1], v[1] ** 2)]
         for island in islands:                                   # ... and before each island's shore
             rows.append(island_stop_row(scenario, island, r, v, relaxation))
         return ca.vertcat(*rows)

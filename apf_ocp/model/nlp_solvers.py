@@ -19,6 +19,10 @@ SOLVER_DEFAULTS = {
     # honor_original_bounds: IPOPT relaxes bounds by 1e-8 internally; return values inside them
     "ipopt": {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
                                              "honor_original_bounds": "yes"}},
+    # fatrop 1.1.8 has no wall-time cap, and max_iter does not bound one iteration: its inertia correction
+    # (IpSearchDirImpl::compute_search_dir) retries until the factorisation succeeds, with no bound on the
+    # primal regularisation and a constant dual one.  Rows of 1e5 with Jacobian entries of 1e6 kept it there
+    # for ever; the time-to-go terminal's rows are scaled into (-1, 1) for that (guidance/terminal.py stop_row)
     "fatrop": {"print_time": False, "structure_detection": "auto", "fatrop": {"print_level": 0}},
     "sqpmethod": {"print_time": False, "print_header": False, "print_iteration": False,
                   "print_status": False, "qpsol": "qrqp",
