@@ -118,6 +118,9 @@ DEFAULT_HYBRID = ["hybrid.terminal='time_to_go'", "hybrid.scheme='rti'", "hybrid
 #: the hybrid C exported before issue 24: the APF terminal, a full fatrop solve every update, no rate limit
 TODAY_HYBRID = ["hybrid.terminal='apf'", "hybrid.scheme='full'", "hybrid.rate_limit=0", "hybrid.solver='fatrop'"]
 ISLAND = ROOT / "problems" / "examples" / "island.toml"
+#: the counters compared between C and Python
+COUNTERS = ("rti_steps", "rti_fallbacks", "rti_held", "capture_updates", "capture_rti_steps", "capture_rti_fallbacks",
+            "capture_failures", "capture_rescues", "cold_retries", "fallbacks")
 
 
 def default_hybrid(tmp, repeats, path, sets, label):
@@ -131,13 +134,14 @@ def default_hybrid(tmp, repeats, path, sets, label):
     c_today = [codegen.run_harness(m_today) for _ in range(repeats)]
     first = c[0]
     return {"build": build, "c_status": first["status"], "c_t_f": first["t_f"], "updates": first["updates"],
-            "c_update_median_us": med([r["update_median_us"] for r in c]),
+            "c_update_median_us": med([r["update_median_us"] for r in c]), "c_update_max_us": max(r["update_max_us"] for r in c),
             "c_update_max_us_median": med([r["update_max_us"] for r in c]),
             "c_feedback_median_us": med([r["feedback_median_us"] for r in c]),
             "c_feedback_max_us_median": med([r["feedback_max_us"] for r in c]),
-            "c_counters": {k: first["counters"][k] for k in ("rti_steps", "rti_fallbacks", "capture_updates",
-                                                              "capture_failures", "cold_retries", "fallbacks")},
+            "c_update_max_after_first_us_median": med([r["update_max_after_first_us"] for r in c]),
+            "c_counters": {k: first["counters"][k] for k in COUNTERS},
             "python_status": runs[0].status, "python_t_f": runs[0].t_f,
+            "python_counters": {k: runs[0].counters.get("fallback_steps" if k == "fallbacks" else k) for k in COUNTERS},
             "t_f_difference": abs(first["t_f"] - runs[0].t_f),
             "python_update_median_us": med([1e6 * r.compute.per_step_median_s for r in runs]),
             "python_feedback_median_us": med([1e6 * r.extra["feedback_median_s"] for r in runs]),

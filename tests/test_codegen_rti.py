@@ -11,13 +11,17 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import casadi as ca
+import numpy as np
 import pytest
 
 import apf_ocp
 from apf_ocp import codegen
 from apf_ocp.codegen.c_patches import patch_hpipm, single_definitions
 from apf_ocp.codegen.exports import export
-from apf_ocp.guidance.rti import HPIPM_UNSET_DEFAULTS
+from apf_ocp.guidance.condensing import StageQP
+from apf_ocp.guidance.hybrid import SoundRH
+from apf_ocp.guidance.rti import HPIPM_UNSET_DEFAULTS, RealTimeIteration, qp_options
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTORBOAT = ROOT / "problems" / "thesis" / "motorboat.toml"
@@ -40,8 +44,21 @@ def hpipm_solve(text: str) -> str:
     return text[start:text.index("\n}\n", start)]
 
 
-def test_the_generated_hpipm_sets_every_option_and_keeps_its_memory(rti_export):
-    text = (rti_export.out_dir / f"{rti_export.name}_law.c").read_text()
+@pytest.mark.skipif(not ca.has_conic("hpipm"), reason="no HPIPM in this CasADi")
+def test_the_generated_hpipm_sets_every_option_and_keeps_its_memory(tmp_path):
+    """The stage-structured QP (the RTI's QP when DAQP is missing) in generated C: patched once, with
+    HPIPM's five unset options and its work areas kept between solves."""
+    nlp = SoundRH(apf_ocp.load_scenario(MOTORBOAT, RTI)).nlp
+    rti = RealTimeIteration(nlp, np.zeros(nlp.nx), "hpipm")
+    qp = StageQP(nlp, rti.order, rti.initial_rows, rti.form.j_sp, rti.form.h_sp, "hpipm",
+                 qp_options("hpipm", rti.structure))
+    h, a = (ca.MX.sym(n, sp) for n, sp in zip("ha", qp.mat_sp))
+    vecs = [ca.MX.sym(f"v{i}", sp) for i, sp in enumerate(qp.vec_sp)]
+    sol = qp.qp(h=h, a=a, g=vecs[0], lba=vecs[1], uba=vecs[2], lbx=vecs[3], ubx=vecs[4])
+    cg = ca.CodeGenerator("qp.c")
+    cg.add(ca.Function("qp_solve", [h, a, *vecs], [sol["x"]]))
+    cg.generate(str(tmp_path) + "/")
+    text = patch_hpipm((tmp_path / "qp.c").read_text())
     solve = hpipm_solve(text)
     assert "malloc(" not in solve and "free(" not in solve
     assert solve.count("apf_ocp_hpipm_buffer(") == 5
@@ -49,7 +66,14 @@ def test_the_generated_hpipm_sets_every_option_and_keeps_its_memory(rti_export):
         assigned = re.findall(rf"\.hpipm_options\.{option} = ([^;]+);", text)
         assert assigned and all(float(v) == value for v in assigned), option
     assert patch_hpipm(text) == text                          # patched once only
-    assert rti_export.libraries == ["fatrop", "hpipm", "blasfeo"]
+
+
+def test_the_rti_export_solves_its_condensed_qp_with_daqp(rti_export):
+    """With DAQP the RTI's QP is condensed onto the controls (guidance/condensing.py): the export links
+    DAQP's static library and has no HPIPM solve."""
+    text = (rti_export.out_dir / f"{rti_export.name}_law.c").read_text()
+    assert "daqp" in text and "int casadi_hpipm_solve(" not in text
+    assert "daqpstat" in rti_export.libraries
 
 
 def test_a_repeated_fatrop_callback_is_kept_once():
@@ -99,17 +123,19 @@ def test_backend_c_runs_the_rti_update(tmp_path, monkeypatch):
 
 def test_the_time_to_go_export_has_the_end_game():
     exp = export(apf_ocp.load_scenario(MOTORBOAT, TIME_TO_GO), "hybrid", "fatrop")
-    assert list(exp.law)[:6] == ["rh_update", "apf_law", "rti_prepare", "rti_feedback", "time_left", "capture_update"]
-    assert exp.constants["CAPTURE"] == 1 and exp.constants["RTI"] == 1
-    assert list(exp.law)[6:] == (["applied_control"] if exp.constants.get("N_PREV") else [])  # hybrid.rate_limit
-    assert exp.law["capture_update"].name_out() == ["u", "dt", "applied", "w", "ok", "primal_violation",
-                                                    "dual_residual"]
+    assert list(exp.law) == ["rh_update", "apf_law", "rti_prepare", "rti_feedback", "time_left", "capture_update",
+                             "rh_guess", "capture_prepare", "capture_feedback"] + (
+                                 ["applied_control"] if exp.constants.get("N_PREV") else [])  # hybrid.rate_limit
+    assert exp.constants["CAPTURE"] == 1 and exp.constants["RTI"] == 1 and exp.constants["CAPTURE_RTI"] == 1
+    outs = ["u", "dt", "applied", "w", "lam_w", "lam_g", "ok", "primal_violation", "dual_residual"]
+    assert exp.law["capture_update"].name_out() == outs and exp.law["capture_feedback"].name_out() == outs
 
 
 @pytest.mark.slow
 def test_time_to_go_harness_captures_the_goal_as_python(tmp_path):
-    """The default-to-be law in pure C: RTI updates, the capture OCP in the end game (fatrop in C,
-    IPOPT and RTI steps in Python), within one hybrid step of Python's t_f."""
+    """The default law in pure C: RTI updates, the capture OCP in the end game (its full solves fatrop in
+    C, IPOPT in Python; RTI steps in both), within one hybrid step of Python's t_f and with the same
+    RTI steps, held plans, full solves and capture updates."""
     sc = apf_ocp.load_scenario(MOTORBOAT, TIME_TO_GO + ["stream.u_max=5"])
     python = apf_ocp.solve(sc, "hybrid")
     m = codegen.generate(sc, "hybrid", tmp_path)
@@ -118,4 +144,7 @@ def test_time_to_go_harness_captures_the_goal_as_python(tmp_path):
     assert c["status"] == python.status == "converged"
     assert abs(c["t_f"] - python.t_f) <= sc.hybrid.step
     assert c["counters"]["capture_updates"] > 0 and c["counters"]["rti_steps"] > 0
+    for key in ("updates", "rti_steps", "rti_fallbacks", "rti_held", "capture_updates", "capture_rti_steps",
+                "capture_rti_fallbacks", "capture_rescues"):  # the same steps: only the full solves' solver differs
+        assert c["counters"][key] == python.counters[key], key
     assert c["position_error"] <= sc.mission.goal_tol and c["final_speed"] <= sc.mission.speed_tol

@@ -322,9 +322,11 @@ def test_the_rti_qp_has_hpipms_stage_structure_and_its_step_matches_a_full_warm_
 
 
 def test_a_rejected_rti_step_falls_back_to_the_full_solve(monkeypatch):
-    """With bounds no step meets, the update Function returns the full warm solve's point."""
+    """With bounds no step meets (and no held plan allowed), the update Function returns the full
+    warm solve's point."""
     from apf_ocp.guidance import rti
     monkeypatch.setattr(rti, "RTI_PRIMAL_TOL", -1.0)
+    monkeypatch.setattr(rti, "RTI_APPLY_TOL", -1.0)
     sc = time_to_go(TABLE_3_1[1], "hybrid.scheme='rti'")
     rh = SoundRH(sc)
     x0 = initial_state(sc)
@@ -344,13 +346,13 @@ def test_a_rejected_rti_step_falls_back_to_the_full_solve(monkeypatch):
 @pytest.mark.parametrize("path", TABLE_3_1)
 def test_rti_reaches_the_goal_as_the_full_scheme_does(path):
     """Table 3.1 sailboat and the thesis motorboat (U_max = 5, time-to-go terminal): the RTI run
-    has the full scheme's status and a final time within one and a half hybrid steps of it (the
+    has the full scheme's status and a final time at most one and a half hybrid steps later (the
     sailboat's RTI plans brake a step early: 0.5-0.6 s later, the motorboat's agree to 0.01 s)."""
     full = apf_ocp.solve(time_to_go(path), "hybrid")
     sc = time_to_go(path, "hybrid.scheme='rti'")
     fast = apf_ocp.solve(sc, "hybrid")
     assert fast.status == full.status == "converged", fast.message
-    assert abs(fast.t_f - full.t_f) <= 1.5 * sc.hybrid.step
+    assert fast.t_f - full.t_f <= 1.5 * sc.hybrid.step  # not slower (faster is allowed: its SQP steps may do better)
     assert fast.counters["fallback_steps"] == 0
     assert fast.position_error <= sc.mission.goal_tol and fast.final_speed <= sc.mission.speed_tol
 

@@ -124,13 +124,16 @@ def load(manifest: Manifest, function: str) -> ca.Function:
     return ca.external(c_name, str(manifest.library))  # casadi.external takes the Function's name, not the file's
 
 
-def run_harness(manifest: Manifest, trajectory: bool = False, repeat: int = 1, timeout: float = 600.0) -> dict:
+def run_harness(manifest: Manifest, trajectory: bool = False, repeat: int = 1, timeout: float = 600.0,
+                update_times: bool = False) -> dict:
     """Run the built harness and return its JSON (a dict); ``repeat`` solves the OCP's
-    plan that many times (its median time is ``plan.solve_us``)."""
+    plan that many times (its median time is ``plan.solve_us``); ``update_times`` adds every
+    update's time (``update_us``, ``feedback_us``)."""
     if manifest.binary is None or not manifest.binary.is_file():
         raise ScenarioError("the export is not built (call apf_ocp.codegen.build first)", "manifest",
                             str(manifest.out_dir))
-    cmd = [str(manifest.binary), "--repeat", str(int(repeat))] + (["--trajectory"] if trajectory else [])
+    cmd = [str(manifest.binary), "--repeat", str(int(repeat))] + (["--trajectory"] if trajectory else []) + (
+        ["--update-times"] if update_times else [])
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     if out.returncode != 0:
         raise RuntimeError(f"{manifest.binary} failed ({out.returncode}): {out.stderr.strip()}")

@@ -17,6 +17,15 @@ Two fixes to the HPIPM QP solver (the real-time iteration's QP, ``hybrid.scheme 
   between calls, grown when a call needs more and never freed: once every QP of the export has run
   (the C runtime's dry run in ``NAME_create``), a solve allocates nothing.  The buffers are shared
   by the QPs of one library (one thread at a time, as the rest of the generated code).
+
+One fix to the DAQP QP solver (the condensed QP of the real-time iteration, guidance/condensing.py):
+
+- **allocation per solve.**  The generated ``casadi_daqp_solve`` calls ``setup_daqp`` (which mallocs
+  DAQP's workspace and factorises H) and frees the workspace again in every call.  Here the first call
+  of each QP sets DAQP up and keeps it; later calls reset its working set (``reset_daqp_workspace``),
+  update the data in place (``update_ldp``: the Cholesky factor of H, M = A R^-1, the bounds, the
+  constraint states) and activate the fixed constraints, as ``setup_daqp`` would, so a solve allocates
+  nothing once create's dry run has solved every QP.  The workspace is freed with the Function's memory.
 """
 from __future__ import annotations
 
@@ -77,6 +86,42 @@ def patch_hpipm(text: str) -> str:
     return LAST_SET.sub(unset, text)
 
 
+DAQP_SETUP = "  flag = setup_daqp(&d->daqp,&d->work,&(d->res.setup_time));\n"
+DAQP_KEPT = """  if (d->work.qp) {  /* apf-ocp (codegen/c_patches.py): DAQP set up once, then updated in place */
+    reset_daqp_workspace(&d->work);
+    flag = update_ldp(UPDATE_Rinv + UPDATE_M + UPDATE_v + UPDATE_d + UPDATE_sense, &d->work);
+    if (flag >= 0) flag = activate_constraints(&d->work);
+  } else {
+    flag = setup_daqp(&d->daqp,&d->work,&(d->res.setup_time));
+  }
+"""
+DAQP_FREE = "  free_daqp_workspace(&d->work);\n  free_daqp_ldp(&d->work);\n"
+DAQP_FREE_MEM = "void casadi_daqp_free_mem(struct casadi_daqp_data* d) {\n}\n"
+DAQP_FREE_MEM_KEPT = """void casadi_daqp_free_mem(struct casadi_daqp_data* d) {
+  if (d->work.qp) {  /* apf-ocp: the workspace kept between solves */
+    d->work.settings = 0;
+    free_daqp_workspace(&d->work);
+    free_daqp_ldp(&d->work);
+    d->work.qp = 0;
+  }
+}
+"""
+DAQP_HEADERS = "#include <daqp/api.h>\n"
+
+
+def patch_daqp(text: str) -> str:
+    """``text`` with DAQP's workspace kept between solves; unchanged when it has no DAQP solve or has it.
+    Raises RuntimeError when the generated code is not shaped as expected."""
+    if "int casadi_daqp_solve(" not in text or "apf-ocp (codegen/c_patches.py): DAQP" in text:
+        return text
+    for piece in (DAQP_SETUP, DAQP_FREE, DAQP_FREE_MEM, DAQP_HEADERS):
+        if text.count(piece) != 1:
+            raise RuntimeError(f"the generated DAQP solve is not shaped as patched ({piece.strip()[:40]!r})")
+    text = text.replace(DAQP_SETUP, DAQP_KEPT).replace(DAQP_FREE, "").replace(DAQP_FREE_MEM, DAQP_FREE_MEM_KEPT)
+    return text.replace(DAQP_HEADERS, DAQP_HEADERS + "#include <daqp/utils.h>\n#include <daqp/daqp.h>\n"
+                        "#include <daqp/auxiliary.h>\n")
+
+
 #: the fatrop callbacks CasADi writes once per fatrop solver, word for word
 FATROP_CALLBACKS = ("void casadi_fatrop_cb_write(const char* msg, int num) {\n  CASADI_PRINTF(\"%.*s\", num, msg);\n}\n",
                     "void casadi_fatrop_cb_flush(void) {\n}\n")
@@ -95,6 +140,6 @@ def single_definitions(text: str) -> str:
 def patch_file(path: Path) -> None:
     """Apply every fix to the C file at ``path`` in place."""
     text = path.read_text()
-    patched = single_definitions(patch_hpipm(text))
+    patched = single_definitions(patch_daqp(patch_hpipm(text)))
     if patched != text:
         path.write_text(patched)

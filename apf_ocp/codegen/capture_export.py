@@ -3,21 +3,30 @@
 - ``time_left(w, x, t) -> left``: the time the vehicle still needs after plan w's horizon [s]
   (the RH NLP's terminal cost at w's x_N, with p = [x, goal, t] as the update forms it), which the
   C runtime keeps after each plan to decide when the end game starts (HybridGuidance._capture);
-- ``capture_update(x, t, w_last, has_last, w_plan, left, previous) -> (u, dt, applied, w, ok, viol, dual)``:
-  one full solve of the capture OCP (guidance/capture.py), seeded as :meth:`Capture.guess` does
-  (the last capture plan from the measured state, its final time less one hybrid step, when
-  ``has_last`` = 1; else the fixed-horizon plan ``w_plan`` stretched to its horizon plus ``left``),
-  checked as :meth:`Capture._accepted` does (finite, KKT_PRIMAL_TOL, KKT_DUAL_TOL) and with its
-  ``applied`` first intervals (all N within the last hybrid step), each for ``dt`` = T/N; ``u`` is
-  nu x N in the vehicle's controls; ``previous`` the control applied last, in the NLP's control space
-  (the rate limit's u_{-1}, ``hybrid.rate_limit``; unused without it);
-- ``applied_control(u) -> u_nlp``: the vehicle's control in the NLP's control space (the sailboat's
-  push and drag, ``Relaxation.effect_map``), what the runtime keeps as that ``previous``.
+- ``capture_update(x, t, w_last, has_last, w_plan, left, previous) -> (u, dt, applied, w, lam_w, lam_g, ok,
+  viol, dual)``: one full solve of the capture OCP (guidance/capture.py), seeded by
+  :func:`~apf_ocp.guidance.capture.capture_guess` (the Python law's own guess: the last capture plan
+  from the measured state when ``has_last`` = 1, else the fixed-horizon plan ``w_plan`` stretched to
+  its horizon plus ``left``), checked as :meth:`Capture._accepted` does (finite, KKT_PRIMAL_TOL,
+  KKT_DUAL_TOL) and with its ``applied`` first intervals (all N within the last hybrid step), each for
+  ``dt`` = T/N; ``u`` is nu x N in the vehicle's controls; ``previous`` the control applied last, in
+  the NLP's control space (the rate limit's u_{-1}, ``hybrid.rate_limit``; unused without it);
+- with ``hybrid.scheme = "rti"`` the capture's real-time iteration, as :meth:`Capture.prepare` and
+  :meth:`Capture.rti_step`: ``capture_prepare(w, lam_w, lam_g, applied, t_next)`` re-times the last
+  capture plan (:func:`~apf_ocp.guidance.capture.retimed_plan`, the same function the Python law calls)
+  and forms its QP, and ``capture_feedback(x, t, w_bar, lam_w_bar, lam_g_bar, qp_matrices, qp_vectors,
+  previous)`` takes its SQP steps at the measured state (``Capture.steps``, at most RTI_MAX_STEPS) until
+  one passes the RTI's bounds;
+- ``rh_guess(x, t, u_prev) -> w``: the APF's rollout (``SoundRH.guess``), the plan a capture rescue
+  stretches after a cold failure;
+- ``applied_control(u) -> u_nlp``: an APF command in the NLP's control space (the sailboat's
+  push and drag, ``Relaxation.effect_map``; the motorboat's onto its thrust disk), what the runtime
+  keeps as that ``previous`` after an APF step (a plan step keeps the plan's own control).
 
 Python solves the capture OCP with IPOPT (its solver is fixed there); the export builds the same
 NLP (``capture.nlp.nlp``: the same variables, bounds and constraints) with fatrop, which generates
-C.  Python takes one RTI step per capture update after the first with ``hybrid.scheme = "rti"``;
-this export solves in full every time (the capture's RTI in C is not done yet).
+C, so the full solves' points (and the multipliers the next RTI step starts from) differ in the
+last digits.
 """
 from __future__ import annotations
 
@@ -26,8 +35,9 @@ import math
 import casadi as ca
 import numpy as np
 
-from ..guidance.capture import Capture
+from ..guidance.capture import Capture, capture_guess, final_time_index, retimed_plan
 from ..guidance.rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
+from ..guidance.rti import checked
 from ..model.nlp_solvers import merged_solver_options
 
 
@@ -65,26 +75,6 @@ def applied_control_function(rh) -> ca.Function:
     return ca.Function("applied_control", [u], [mapped], ["u"], ["u_nlp"])
 
 
-def final_time_index(nlp) -> int:
-    """Where T (the free final time, the last entry of z_0) lies in w."""
-    return nlp.u_slice(0).start - 1
-
-
-def capture_guess(capture, hyb, rh_nlp, x, w_last, has_last, w_plan, left, previous):
-    """:meth:`Capture.guess` in CasADi (both branches, chosen by ``has_last``)."""
-    nlp, N = capture.nlp, capture.nlp.N
-
-    def columns(w, source):
-        states = ca.horzcat(x, *[w[source.x_slice(k)] for k in range(1, N + 1)])
-        return states, ca.horzcat(*[w[source.u_slice(k)] for k in range(N)])
-    states, controls = columns(w_last, nlp)
-    from_last = nlp.pack(states, controls, ca.fmax(w_last[final_time_index(nlp)] - hyb.step, hyb.dt), previous)
-    states, controls = columns(w_plan, rh_nlp)
-    stretched = nlp.pack(states, controls, ca.fmin(hyb.horizon + ca.fmax(left, 0.0), capture.t_max),
-                         previous)
-    return ca.if_else(has_last, from_last, stretched)
-
-
 def capture_solver(capture, hyb) -> ca.Function:
     """The capture NLP (capture.nlp.nlp) with fatrop, the RH NLP's options."""
     nlp = capture.nlp
@@ -93,27 +83,66 @@ def capture_solver(capture, hyb) -> ca.Function:
     return ca.nlpsol("capture_solver", "fatrop", nlp.nlp, opts)
 
 
-def capture_update_function(scenario, rh) -> ca.Function:
-    capture, hyb = rh.capture, scenario.hybrid
-    nlp, N, nx = capture.nlp, capture.nlp.N, rh.nlp.nx
-    x, t, left, has_last = ca.MX.sym("x", nx), ca.MX.sym("t"), ca.MX.sym("left"), ca.MX.sym("has_last")
-    w_last, w_plan = ca.MX.sym("w_last", nlp.nw), ca.MX.sym("w_plan", rh.nlp.nw)
-    previous = ca.MX.sym("previous", nlp.n_prev)
-    prev = previous if nlp.n_prev else None
-    p = nlp.parameter_vector(x, aimed_goal(scenario, rh), t, prev)
-    w0 = capture_guess(capture, hyb, rh.nlp, x, w_last, has_last, w_plan, left, prev)
-    sol = capture_solver(capture, hyb)(x0=w0, p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-    w = sol["x"]
-    viol, dual = capture.kkt(w, p, sol["lam_x"], sol["lam_g"])
-    finite = ca.logic_and(ca.fabs(ca.sum1(w)) < ca.inf, ca.fabs(dual) < ca.inf)  # NaN compares false
-    ok = ca.logic_and(finite, ca.logic_and(viol <= KKT_PRIMAL_TOL, dual <= KKT_DUAL_TOL))
+def capture_controls(capture, hyb, w):
+    """(u nu x N in the vehicle's controls, dt = T/N, applied): as :meth:`Capture._accepted` applies them."""
+    nlp, N = capture.nlp, capture.nlp.N
     T = w[final_time_index(nlp)]
     dt = T / N
     cols = [w[nlp.u_slice(k)] for k in range(N)]
     if capture.relaxation is not None:
         cols = [capture.relaxation.control_map(c) for c in cols]
     applied = ca.if_else(T <= hyb.step + 1e-9, N, ca.fmin(ca.fmax(1, ca.ceil(hyb.step / dt - 1e-9)), N))
+    return ca.horzcat(*cols), dt, applied
+
+
+def capture_update_function(scenario, rh) -> ca.Function:
+    capture, hyb = rh.capture, scenario.hybrid
+    nlp, nx = capture.nlp, rh.nlp.nx
+    x, t, left, has_last = ca.MX.sym("x", nx), ca.MX.sym("t"), ca.MX.sym("left"), ca.MX.sym("has_last")
+    w_last, w_plan = ca.MX.sym("w_last", nlp.nw), ca.MX.sym("w_plan", rh.nlp.nw)
+    previous = ca.MX.sym("previous", nlp.n_prev)
+    prev = previous if nlp.n_prev else None
+    p = nlp.parameter_vector(x, aimed_goal(scenario, rh), t, prev)
+    w0 = capture_guess(capture, rh.nlp, x, w_last, has_last, w_plan, left, prev)
+    sol = capture_solver(capture, hyb)(x0=w0, p=p, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    w = sol["x"]
+    viol, dual = capture.kkt(w, p, sol["lam_x"], sol["lam_g"])
+    ok = checked(w, viol, dual, KKT_PRIMAL_TOL, KKT_DUAL_TOL)
+    u, dt, applied = capture_controls(capture, hyb, w)
     return ca.Function("capture_update", [x, t, w_last, has_last, w_plan, left, previous],
-                       [ca.horzcat(*cols), dt, applied, w, ok, viol, dual],
+                       [u, dt, applied, w, sol["lam_x"], sol["lam_g"], ok, viol, dual],
                        ["x", "t", "w_last", "has_last", "w_plan", "left", "previous"],
-                       ["u", "dt", "applied", "w", "ok", "primal_violation", "dual_residual"])
+                       ["u", "dt", "applied", "w", "lam_w", "lam_g", "ok", "primal_violation", "dual_residual"])
+
+
+def capture_prepare_function(rh) -> ca.Function:
+    """``capture_prepare(w, lam_w, lam_g, applied, t_next) -> (w_bar, lam_w_bar, lam_g_bar, qp_matrices,
+    qp_vectors)``: :meth:`Capture.prepare`, the last capture plan re-timed (:func:`retimed_plan`) and the
+    RTI's QP there, for the update at ``t_next`` [s] (1 <= applied < N: with all N applied there is none)."""
+    capture, hyb = rh.capture, rh.scenario.hybrid
+    nlp, rti = capture.nlp, capture.rti
+    w, lam_w, lam_g = ca.MX.sym("w", nlp.nw), ca.MX.sym("lam_w", nlp.nw), ca.MX.sym("lam_g", nlp.ng)
+    applied, t_next = ca.MX.sym("applied"), ca.MX.sym("t_next")
+    wb, lwb, lgb = retimed_plan(nlp, rti.stage_rows, w, lam_w, lam_g, applied, hyb.dt)
+    return ca.Function("capture_prepare", [w, lam_w, lam_g, applied, t_next], [wb, lwb, lgb, *rti.prepare(wb, lgb, t_next)],
+                       ["w", "lam_w", "lam_g", "applied", "t_next"],
+                       ["w_bar", "lam_w_bar", "lam_g_bar", "qp_matrices", "qp_vectors"])
+
+
+def capture_feedback_function(scenario, rh) -> ca.Function:
+    """``capture_feedback(x, t, w_bar, lam_w_bar, lam_g_bar, qp_matrices, qp_vectors, previous) -> (u, dt,
+    applied, w, lam_w, lam_g, ok, viol, dual)``: :meth:`Capture.rti_step`, the RTI's SQP steps at the
+    measured state until one passes RTI_PRIMAL_TOL / RTI_DUAL_TOL (``ok`` 0: the runtime solves in full)."""
+    capture, hyb = rh.capture, scenario.hybrid
+    nlp, rti, nx = capture.nlp, capture.rti, rh.nlp.nx
+    x, t = ca.MX.sym("x", nx), ca.MX.sym("t")
+    wb, lwb, lgb = ca.MX.sym("w_bar", nlp.nw), ca.MX.sym("lam_w_bar", nlp.nw), ca.MX.sym("lam_g_bar", nlp.ng)
+    data = [ca.MX.sym(rti.prepare.name_out(i), rti.prepare.sparsity_out(i)) for i in range(rti.prepare.n_out())]
+    previous = ca.MX.sym("previous", nlp.n_prev)
+    p = nlp.parameter_vector(x, aimed_goal(scenario, rh), t, previous if nlp.n_prev else None)
+    w, lam_w, lam_g, ok, viol, dual, _ = capture.steps(x, p, wb, lwb, lgb, *data)
+    u, dt, applied = capture_controls(capture, hyb, w)
+    return ca.Function("capture_feedback", [x, t, wb, lwb, lgb, *data, previous],
+                       [u, dt, applied, w, lam_w, lam_g, ok, viol, dual],
+                       ["x", "t", "w_bar", "lam_w_bar", "lam_g_bar", *rti.prepare.name_out(), "previous"],
+                       ["u", "dt", "applied", "w", "lam_w", "lam_g", "ok", "primal_violation", "dual_residual"])

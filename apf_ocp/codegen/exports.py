@@ -26,14 +26,15 @@ import numpy as np
 from ..errors import ScenarioError
 from ..guidance.apf import FLAGS, MEMORY, APFGuidance, initial_memory
 from ..guidance.continuous import ContinuousGuidance
-from ..guidance.hybrid import HybridGuidance
+from ..guidance.hybrid import RESCUE_WITHIN, HybridGuidance
 from ..guidance.rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 from ..model.model import RK4_SUBSTEPS, compile_model
 from ..ocp import PROPAGATE_SPLIT, build_ocp, relaxed_seed, solve_problem, strategy
 from ..ocp.initial_guess import detour_guesses, guesses
 from ..sim.simulate import LIMIT_TOL, MAX_STEPS, initial_state
 from ..sim.contact import BANK_TOL
-from .capture_export import applied_control_function, capture_update_function, time_left_function
+from .capture_export import (applied_control_function, capture_feedback_function, capture_prepare_function,
+                             capture_update_function, time_left_function)
 
 METHODS = ("apf", "continuous", "hybrid", "ocp")
 METHOD_IDS = {name: i for i, name in enumerate(METHODS)}
@@ -156,7 +157,7 @@ def _hybrid(scenario, plant, out, solver, qpsol):
         out.law["rti_prepare"] = renamed(rh.rti_prepare, "rti_prepare")    # right after a plan
         out.law["rti_feedback"] = renamed(rh.rti_feedback, "rti_feedback")  # at the next measurement
         prepared = rh.rti.prepare
-        out.constants.update(RTI=1, RTI_NH=prepared.sparsity_out(0).nnz(), RTI_NA=prepared.sparsity_out(2).nnz())
+        out.constants.update(RTI=1, RTI_NMAT=prepared.sparsity_out(0).nnz(), RTI_NVEC=prepared.sparsity_out(1).nnz())
         out.notes["rh_nlp"]["rti_qpsol"] = rh.rti.qpsol
         if rh.rti.qpsol == "hpipm":  # generated C calling libhpipm (patched: codegen/c_patches.py)
             out.libraries = tuple(lib for lib in out.libraries if lib != "blasfeo") + ("hpipm", "blasfeo")
@@ -165,16 +166,27 @@ def _hybrid(scenario, plant, out, solver, qpsol):
     if rh.capture is not None:  # hybrid.terminal = "time_to_go": the end game (codegen/capture_export.py)
         out.law["time_left"] = time_left_function(rh)
         out.law["capture_update"] = capture_update_function(sc, rh)
+        out.law["rh_guess"] = renamed(rh.guess, "rh_guess")  # a rescue's plan after a cold failure
         cap = rh.capture.nlp
-        out.constants.update(CAPTURE=1, CAPTURE_NW=cap.nw, CAPTURE_NODES=cap.N,
-                             CAPTURE_WITHIN_S=rh.capture.within)
+        out.constants.update(CAPTURE=1, CAPTURE_NW=cap.nw, CAPTURE_NG=cap.ng, CAPTURE_NODES=cap.N,
+                             CAPTURE_WITHIN_S=rh.capture.within, CAPTURE_RESCUE_S=RESCUE_WITHIN * rh.capture.t_max,
+                             CAPTURE_U0=cap.u_slice(0).start, CAPTURE_USTRIDE=cap.u_slice(1).start - cap.u_slice(0).start)
+        if rh.capture.rti is not None:  # its RTI steps after the first capture plan (Capture.rti_step)
+            out.law["capture_prepare"] = capture_prepare_function(rh)
+            out.law["capture_feedback"] = capture_feedback_function(sc, rh)
+            prepared = rh.capture.rti.prepare
+            out.constants.update(CAPTURE_RTI=1, CAPTURE_NMAT=prepared.sparsity_out(0).nnz(),
+                                 CAPTURE_NVEC=prepared.sparsity_out(1).nnz())
+            if rh.capture.rti.qpsol == "hpipm" and "hpipm" not in out.libraries:
+                out.libraries = tuple(lib for lib in out.libraries if lib != "blasfeo") + ("hpipm", "blasfeo")
         if "fatrop" not in out.libraries:
             out.libraries = ("fatrop",) + tuple(lib for lib in out.libraries if lib != "blasfeo") + ("blasfeo",)
         out.notes["capture_nlp"] = {"nw": cap.nw, "ng": cap.ng, "nodes": cap.N, "solver": "fatrop"}
     n_prev = getattr(rh.nlp, "n_prev", 0)
     if n_prev:  # hybrid.rate_limit: the control applied last is the next plan's u_{-1}, in the NLP's controls
         out.law["applied_control"] = applied_control_function(rh)
-        out.constants.update(N_PREV=n_prev, PREV_START=rh.nlp.previous_slice(hyb.applied).start)
+        out.constants.update(N_PREV=n_prev, PREV_START=rh.nlp.previous_slice(hyb.applied).start,
+                             RH_U0=rh.nlp.u_slice(0).start, RH_USTRIDE=rh.nlp.u_slice(1).start - rh.nlp.u_slice(0).start)
 
 
 def _solver_libraries(solver, qpsol) -> tuple:

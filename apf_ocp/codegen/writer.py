@@ -17,8 +17,10 @@ from .manifest import TEMPLATES
 #: every macro the runtime and the harness read, with the value of a method that has none
 DEFAULTS = {"NW": 1, "NG": 1, "APPLIED": 1, "NODES": 1, "SPLIT": 1, "APF_NMEM": 1, "APF_NFLAGS": 1,
             "APF_DT": 0.0, "ACCEL_LIMIT": -1.0, "TIME_BUDGET_S": 0.0, "FALLBACK_STEPS": 1, "HYBRID_DT": 0.0,
-            "HYBRID_STEP": 0.0, "KKT_PRIMAL_TOL": 0.0, "KKT_DUAL_TOL": 0.0, "RTI": 0, "RTI_NH": 1, "RTI_NA": 1, "CAPTURE": 0, "CAPTURE_NW": 1,
-            "CAPTURE_NODES": 1, "CAPTURE_WITHIN_S": 0.0, "N_PREV": 0, "PREV_START": 0}
+            "HYBRID_STEP": 0.0, "KKT_PRIMAL_TOL": 0.0, "KKT_DUAL_TOL": 0.0, "RTI": 0, "RTI_NMAT": 1, "RTI_NVEC": 1, "CAPTURE": 0, "CAPTURE_NW": 1,
+            "CAPTURE_NODES": 1, "CAPTURE_WITHIN_S": 0.0, "N_PREV": 0, "PREV_START": 0, "CAPTURE_NG": 1,
+            "CAPTURE_RESCUE_S": 0.0, "CAPTURE_U0": 0, "CAPTURE_USTRIDE": 1, "CAPTURE_RTI": 0, "CAPTURE_NMAT": 1,
+            "CAPTURE_NVEC": 1, "RH_U0": 0, "RH_USTRIDE": 1}
 ARRAY_DEFAULTS = {"APF_MEMORY0": [0.0], "W0": [0.0]}
 
 

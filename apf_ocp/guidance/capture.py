@@ -14,17 +14,21 @@ the first time, the fixed-horizon plan); when it fails, the law goes back to the
 fixed-horizon NLP.  Its first whole intervals covering ``hybrid.step`` are applied, each
 for T/N; within the last step the whole plan is.
 
-With ``hybrid.scheme = "rti"`` the updates after the first take one SQP step
-(:class:`~apf_ocp.guidance.rti.RealTimeIteration`: T_{k+1} = T_k keeps the stage structure) from
-the last plan re-timed to the next update (:meth:`Capture.retimed`), prepared right after the
-plan is made (:meth:`Capture.prepare`); a step that fails the RTI bounds falls back to the full
-solve above.
+With ``hybrid.scheme = "rti"`` the updates after the first take SQP steps first (at most
+RTI_MAX_STEPS, :class:`~apf_ocp.guidance.rti.RealTimeIteration`, on the QP condensed with T_0 a
+variable) from the last plan re-timed to the next update (:meth:`Capture.retimed`), prepared right
+after the plan is made (:meth:`Capture.prepare`); when no step passes the RTI bounds the update is
+the full solve above.  (SQP steps for the first capture plan too, from its guess, were tried: they
+passed the RTI bounds after 2-3 steps, and CAPTURE_FIRST_TOL-like bounds of 1e-2 after 3, but the
+end games that followed were worse: t_f 17.048 s instead of 16.987 s on the Table 3.1 sailboat at
+U_max = 5, and two or three failed capture solves on island.toml.)
 """
 from __future__ import annotations
 
 import math
 import time
 
+import casadi as ca
 import numpy as np
 
 from ..model.transcription import MultipleShooting
@@ -101,22 +105,13 @@ class Capture:
         if hyb.scheme == "rti":
             p0 = self.nlp.parameter_vector(np.zeros(nx), list(scenario.goal) + [0.0] * (nx - 2), 0.0)
             self.rti = RealTimeIteration(self.nlp, self.aim(scenario, p0)[nx:2 * nx], rti_qpsol(hyb.qpsol))
+            self.steps = self.rti.steps_function(self.kkt)  # SQP steps to the RTI's bounds (rti.py)
         self.build_s = time.perf_counter() - tic
 
     def guess(self, x, plan_w, plan_nlp, time_left: float, previous=None) -> np.ndarray:
-        """w0: the last capture plan from the measured state ``x``, its final time less the
-        step just applied; else the fixed-horizon plan ``plan_w`` of ``plan_nlp`` stretched
-        to its horizon plus ``time_left`` [s]; ``previous`` the control applied last (with a rate limit)."""
-        if self.last is not None:
-            states, controls, T = self.nlp.unpack(self.last)
-            states = states.copy()
-            states[0] = x
-            return self.nlp.pack(states, controls, max(T - self.hyb.step, self.hyb.dt), previous)
-        states, controls, _ = plan_nlp.unpack(plan_w)
-        states = states.copy()
-        states[0] = x
-        T = min(self.hyb.horizon + max(time_left, 0.0), self.t_max)
-        return self.nlp.pack(states, controls, T, previous)
+        """w0 (:func:`capture_guess`): the last capture plan, else the fixed-horizon plan ``plan_w`` of
+        ``plan_nlp``; ``previous`` the control applied last (with a rate limit)."""
+        return capture_guess(self, plan_nlp, x, self.last, self.last is not None, plan_w, time_left, previous)
 
     @staticmethod
     def aim(scenario, p) -> np.ndarray:
@@ -157,28 +152,8 @@ class Capture:
         return [(np.asarray(controls[k], float), dt) for k in range(self.applied)]
 
     def retimed(self):
-        """The last plan (w, lam_w, lam_g) moved to the next update, after its ``applied`` intervals:
-        T' = T (N - n)/N (at least hybrid.dt), node k at the old fractional node n + k T'/(T/N)
-        (states linearly interpolated, controls of the interval holding the new one's midpoint,
-        multipliers of the nearest old stage; the initial-state and terminal rows keep theirs)."""
-        nlp, N, n = self.nlp, self.nlp.N, self.applied
-        states, controls, T = nlp.unpack(self.last)
-        T_new = max(T * (N - n) / N, self.hyb.dt)
-        j = np.minimum(n + np.arange(N + 1) * T_new / T, N)
-        lo = np.minimum(np.floor(j).astype(int), N - 1)
-        a = (j - lo)[:, None]
-        new_states = (1 - a) * states[lo] + a * states[lo + 1]
-        mid = np.minimum(((j[:-1] + j[1:]) / 2).astype(int), N - 1)
-        w = nlp.pack(new_states, controls[mid], T_new, controls[n - 1])  # u_{-1}: the last one applied
-        lam_w, lam_g = (v.copy() for v in self.multipliers)
-        src = np.minimum(np.rint(j[:-1]).astype(int), N - 1)
-        spans, initial = stage_spans(nlp), set(nlp.initial_rows)
-        rows = [[r for r in self.rti.stage_rows[k] if r not in initial] for k in range(N)]
-        old_w, old_g = self.multipliers
-        for k in range(N):
-            lam_w[spans[k]] = old_w[spans[src[k]]]
-            lam_g[rows[k]] = old_g[rows[src[k]]]
-        return w, lam_w, lam_g
+        """The last plan (w, lam_w, lam_g) moved to the next update (:func:`retimed_plan`)."""
+        return retimed_plan(self.nlp, self.rti.stage_rows, self.last, *self.multipliers, self.applied, self.hyb.dt)
 
     def prepare(self, t_next: float) -> None:
         """The RTI's preparation for the update at ``t_next`` [s]: the QP at the re-timed last plan."""
@@ -189,18 +164,104 @@ class Capture:
         self.prepared = (t_next, w, lam_w, lam_g, self.rti.prepare(w, lam_g, t_next))
 
     def rti_step(self, p):
-        """The RTI's feedback at p = [x, goal, t]: the controls when the step passes the RTI bounds
-        (RTI_PRIMAL_TOL, RTI_DUAL_TOL at the measured state), else None (the law then solves in full
-        from :meth:`guess`; the last plan is kept for it)."""
+        """The RTI's SQP steps at p = [x, goal, u_prev, t] (:meth:`RealTimeIteration.steps_function`, at most
+        RTI_MAX_STEPS) from the last plan re-timed (:meth:`prepare`): the controls when a step passes the RTI
+        bounds, else None (the law then solves in full from :meth:`guess`; the last plan is kept for it)."""
         nx, t = self.nlp.nx, float(p[-1])
         if self.prepared is None or abs(self.prepared[0] - t) > 1e-9:
             self.prepare(t)
         if self.prepared is None:
             return None
         _, w_bar, lam_w_bar, lam_g_bar, data = self.prepared
-        w, lam_w, lam_g = self.rti.feedback(p[:nx], w_bar, lam_w_bar, lam_g_bar, *data)
+        w, lam_w, lam_g, ok = self.steps(p[:nx], p, w_bar, lam_w_bar, lam_g_bar, *data)[:4]
+        if not int(ok):
+            self.prepared = None
+            return None
         last, multipliers, applied = self.last, self.multipliers, self.applied
         controls = self._accepted(p, w, lam_w, lam_g, RTI_PRIMAL_TOL, RTI_DUAL_TOL)
         if controls is None:
             self.last, self.multipliers, self.applied = last, multipliers, applied
         return controls
+
+def final_time_index(nlp) -> int:
+    """Where T (the free final time, the last entry of z_0) lies in w."""
+    return nlp.u_slice(0).start - 1
+
+
+def _columns(nlp, w, x=None):
+    """(states, controls) of w as CasADi columns, x_0 replaced by ``x`` when given."""
+    states = [w[nlp.x_slice(k)] for k in range(nlp.N + 1)]
+    if x is not None:
+        states[0] = x
+    return states, [w[nlp.u_slice(k)] for k in range(nlp.N)]
+
+
+def _packed(nlp, states, controls, t_f, previous, symbolic):
+    """nlp.pack of CasADi columns: CasADi when ``symbolic``, else NumPy."""
+    if symbolic:
+        return nlp.pack(ca.horzcat(*states), ca.horzcat(*controls), t_f, previous)
+    rows = [np.asarray(ca.DM(v), float).ravel() for v in states], [np.asarray(ca.DM(v), float).ravel() for v in controls]
+    return nlp.pack(np.array(rows[0]), np.array(rows[1]), float(t_f),
+                    None if previous is None else np.asarray(ca.DM(previous), float).ravel())
+
+
+def capture_guess(capture, plan_nlp, x, w_last, has_last, w_plan, left, previous=None):
+    """The capture OCP's w0 from the measured state ``x`` (numbers, or CasADi symbols for generated C):
+    the last capture plan ``w_last`` with its final time less one hybrid step (at least hybrid.dt) when
+    ``has_last``, else the fixed-horizon plan ``w_plan`` of ``plan_nlp`` stretched to its horizon plus
+    ``left`` [s], the time left after it (at most the capture's t_max); ``previous`` u_{-1}."""
+    nlp, hyb = capture.nlp, capture.hyb
+    symbolic = any(isinstance(v, (ca.SX, ca.MX)) for v in (x, w_last, has_last, w_plan, left, previous))
+
+    def from_last():
+        T = ca.fmax(w_last[final_time_index(nlp)] - hyb.step, hyb.dt)
+        return _packed(nlp, *_columns(nlp, w_last, x), T, previous, symbolic)
+
+    def stretched():
+        T = ca.fmin(hyb.horizon + ca.fmax(left, 0.0), capture.t_max)
+        return _packed(nlp, *_columns(plan_nlp, w_plan, x), T, previous, symbolic)
+    if symbolic:
+        return ca.if_else(has_last, from_last(), stretched())
+    x = ca.DM(np.asarray(x, float).ravel())
+    if has_last:
+        w_last = ca.DM(np.asarray(w_last, float).ravel())
+        return from_last()
+    w_plan = ca.DM(np.asarray(w_plan, float).ravel())
+    return stretched()
+
+
+def retimed_plan(nlp, stage_rows, w, lam_w, lam_g, applied, dt_min):
+    """A capture plan (w, lam_w, lam_g) moved to the next update after its ``applied`` (n) intervals, for
+    numbers (NumPy out) and CasADi symbols (n too): T' = max(T (N - n)/N, dt_min), node k at the old
+    fractional node j_k = min(n + k T'/T, N) (states linearly interpolated, as hat functions of j_k so
+    that a symbolic n needs no branch), controls of the interval holding the new one's midpoint,
+    multipliers of the nearest old stage (j_k rounded half to even) but the initial-state and terminal rows';
+    u_{-1} the last applied control, u_{n-1}."""
+    symbolic = isinstance(w, (ca.SX, ca.MX))
+    W, LW, LG = ((v if symbolic else ca.DM(np.asarray(v, float).ravel())) for v in (w, lam_w, lam_g))
+    N, n = nlp.N, applied
+    states, controls = _columns(nlp, W)
+    T = W[final_time_index(nlp)]
+    T_new = ca.fmax(T * (N - n) / N, dt_min)
+    j = [ca.fmin(n + k * T_new / T, N) for k in range(N + 1)]
+
+    def pick(values, index):  # values[index] for a (symbolic) integer index
+        return sum((index == i) * values[i] for i in range(len(values)))
+    new_states = [sum(ca.fmax(0, 1 - ca.fabs(jk - i)) * states[i] for i in range(N + 1)) for jk in j]
+    new_controls = [pick(controls, ca.fmin(ca.floor((j[k] + j[k + 1]) / 2), N - 1)) for k in range(N)]
+    previous = pick(controls, n - 1) if nlp.n_prev else None
+    w_new = _packed(nlp, new_states, new_controls, T_new, previous, symbolic)
+    spans, initial = stage_spans(nlp), set(nlp.initial_rows)
+    rows = [[r for r in stage_rows[k] if r not in initial] for k in range(N)]
+    up = [ca.floor(j[k] + 0.5) for k in range(N)]  # round half to even, as NumPy's rint
+    source = [ca.fmin(up[k] - (up[k] == j[k] + 0.5) * (ca.fmod(up[k], 2) == 1), N - 1) for k in range(N)]
+    lw_new = ca.vertcat(*[pick([LW[spans[i]] for i in range(N)], source[k]) for k in range(N)], LW[spans[N]])
+    entries = [LG[r] for r in range(LG.numel())]
+    for k in range(N):
+        picked = pick([LG[rows[i]] for i in range(N)], source[k])
+        for i, r in enumerate(rows[k]):
+            entries[r] = picked[i]
+    lg_new = ca.vertcat(*entries)
+    if symbolic:
+        return w_new, lw_new, lg_new
+    return w_new, np.asarray(lw_new, float).ravel(), np.asarray(lg_new, float).ravel()

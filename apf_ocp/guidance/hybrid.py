@@ -179,7 +179,8 @@ class SoundRH(RHUpdate):
 
         function = self._compile(applied_u, applied_dt, p, w_in, lam_w_in, lam_g_in, x, t, warm, cold)
         if self.rti is not None:  # the same warm update in two calls: the preparation apart from the feedback
-            data = [ca.MX.sym(self.rti.prepare.name_out(i), self.rti.prepare.sparsity_out(i)) for i in range(7)]
+            prep = self.rti.prepare
+            data = [ca.MX.sym(prep.name_out(i), prep.sparsity_out(i)) for i in range(prep.n_out())]
             self.rti_prepare = ca.Function("rh_rti_prepare", [w_in, lam_w_in, lam_g_in, t], [
                 w_shift, lw_shift, lg_shift, *self.rti.prepare(w_shift, lg_shift, t)])
             wb, lwb, lgb = ca.MX.sym("w_bar", nlp.nw), ca.MX.sym("lw_bar", nlp.nw), ca.MX.sym("lg_bar", nlp.ng)
@@ -224,7 +225,7 @@ class HybridGuidance(Law):
         if getattr(self.rh, "field_until", None) is not None:  # plans that end past the field's time axis
             self.counters["past_field_span"] = 0
         if self.rh.rti is not None:  # what the real-time iteration did: steps taken, full solves instead
-            self.counters.update(rti_steps=0, rti_fallbacks=0, capture_rti_steps=0, capture_rti_fallbacks=0)
+            self.counters.update(rti_steps=0, rti_held=0, rti_fallbacks=0, capture_rti_steps=0, capture_rti_fallbacks=0)
         self._left = None  # the time left after the last plan's horizon [s] (time-to-go terminal)
         self.compute_times = []
         self.feedback_times = []  # per update, measurement to control [s]: the compute less the next one's preparation
@@ -315,12 +316,11 @@ class HybridGuidance(Law):
         elif capture.last is None and (self._left is None or self._previous is None or self._left > capture.within):
             return None
         p, controls, iterations = capture.aim(self.scenario, self.rh.parameters(x, t, self._applied)), None, 0
-        if capture.rti is not None and capture.last is not None:  # hybrid.scheme = "rti": one SQP step first
+        if capture.rti is not None and capture.last is not None:  # hybrid.scheme = "rti": SQP steps first
             controls = capture.rti_step(p)
             self.counters["capture_rti_steps" if controls is not None else "capture_rti_fallbacks"] += 1
         if controls is None:
-            w0 = capture.guess(x, self._previous[0] if self._previous else None, self.rh.nlp, self._left or 0.0,
-                               self._applied)
+            w0 = capture.guess(x, self._previous and self._previous[0], self.rh.nlp, self._left or 0.0, self._applied)
             controls, iterations = capture.solve(p, w0)
         self.iterations += iterations
         self._previous, self._left = None, None  # a failed rescue is not tried again before the next plan
@@ -342,8 +342,7 @@ class HybridGuidance(Law):
 
     def _solve(self, x, args, warm, t):
         """One call of the RH update: (u, dt, w, lam_w, lam_g, ok); its iterations are counted."""
-        prepared, self._prepared, function = self._prepared, None, self.rh.function
-        self._time_left = None
+        prepared, self._prepared, function, self._time_left = self._prepared, None, self.rh.function, None
         stepped = False  # an accepted RTI step: one QP, no NLP iterations
         try:
             if warm and prepared is not None and abs(prepared[0] - t) < 1e-6:  # the feedback phase only
@@ -354,8 +353,9 @@ class HybridGuidance(Law):
                 u, dt, w, lam_w, lam_g, ok, *rest = function(x, *args, warm, t)
             ok = bool(int(ok))
             if warm and len(rest) > 2:  # hybrid.scheme = "rti": the update's rti_step flag
-                stepped = bool(int(rest[2]))
-                self.counters["rti_steps" if stepped else "rti_fallbacks"] += 1
+                stepped = (steps := int(rest[2])) != 0  # SQP steps to an accepted plan; -1 the last held; 0 full solve
+                self.counters["rti_steps" if steps > 0 else "rti_fallbacks"] += 1
+                self.counters["rti_held"] += steps < 0
         except RuntimeError:
             u = dt = w = lam_w = lam_g = None
             ok = False

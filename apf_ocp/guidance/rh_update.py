@@ -63,8 +63,8 @@ class RHUpdate:
     first guess, the APF's rollout, and ignores them); u (nu x applied)
     the controls to apply, each for dt [s]; ``ok`` 1 when the returned point
     passes the KKT check (finite, primal violation <= KKT_PRIMAL_TOL,
-    |grad L|_inf <= KKT_DUAL_TOL).  With ``hybrid.scheme = "rti"`` a ninth output ``rti_step`` is 1
-    when the real-time iteration's step was accepted, 0 when the full solve ran.  No NumPy runs inside it, so it can be
+    |grad L|_inf <= KKT_DUAL_TOL).  With ``hybrid.scheme = "rti"`` a ninth output ``rti_step`` counts
+    the real-time iteration's SQP steps to an accepted plan (-1: a held plan; 0: the full solve ran).  No NumPy runs inside it, so it can be
     code-generated with solvers that support it.
     """
 

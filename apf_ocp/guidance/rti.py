@@ -20,18 +20,22 @@ else, the *preparation* (shift, derivatives, Hessian clipping, QP matrices), doe
 (checked when built), and the *feedback* is that bound shift and one QP solve.  The new plan is
 w_bar + d, its multipliers the QP's (a full step, no line search).
 
-The QP is HPIPM's stage-structured OCP QP when CasADi has it (rows reordered to HPIPM's
+The QP is condensed onto the controls (and a free T_0) and solved by DAQP when CasADi has it
+(guidance/condensing.py); else HPIPM's stage-structured OCP QP (rows reordered to HPIPM's
 [gap_0, lincon_0, gap_1, ...] from the constraint Jacobian's pattern), else ``hybrid.qpsol``.
 
 The step is accepted when the new point is finite, its primal violation is at most
 ``RTI_PRIMAL_TOL`` and the Lagrangian's gradient at most ``RTI_DUAL_TOL`` (both at the measured state);
-otherwise the update is today's full warm solve of the same NLP (with its strict KKT check).
+otherwise another SQP step is taken from it, at most ``RTI_MAX_STEPS`` in all; when none passes, the
+least violated step's plan is held (``RTI_APPLY_TOL``), and only beyond that does the update run
+today's full warm solve of the same NLP (with its strict KKT check).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
+from .condensing import CondensedQP, StageQP, condensable
 from .rh_update import KKT_DUAL_TOL, KKT_PRIMAL_TOL
 
 #: the accepted RTI step's largest constraint violation.  A linearised step leaves O(|d|^2) on the
@@ -50,6 +54,12 @@ RTI_DUAL_TOL = 1e-1
 #: U_max 5 / 10 (full scheme 1.070 / 1.074), 1e-2 1.080 / 1.086, 3e-3 1.063 / 1.071, 1e-3 1.055 / 1.062
 #: with 1-2 more rejected steps, 1e-1 1.180 / 1.138
 HESSIAN_MARGIN = 3e-3
+#: the most SQP steps of one warm update: a step that fails the bounds is followed by another from its
+#: point (linearised there, one QP), and only after RTI_MAX_STEPS rejected steps does the full solve run
+RTI_MAX_STEPS = 5
+#: the largest violation of the plan held after RTI_MAX_STEPS rejected steps, the least violated step's
+#: (``rti_step`` = -1): the next update steps on from it; a larger one runs the full solve instead
+RTI_APPLY_TOL = 0.5
 
 #: HPIPM's own defaults of the five options CasADi's generated HPIPM C never sets.  CasADi's Python
 #: interface (3.7-3.8) rejects these names ("Unknown option") and takes them from HPIPM's
@@ -61,6 +71,10 @@ HPIPM_UNSET_DEFAULTS = {"dual_gap_max": 1e15, "lam0_min": 1e-9, "t0_min": 1e-9, 
 #: takes at most 11 iterations and the same 44 of 52 steps are accepted
 HPIPM_OPTIONS = {"mode": "robust", "iter_max": 20, "warm_start": 0,
                  "res_g_max": 1e-6, "res_b_max": 1e-6, "res_d_max": 1e-6, "res_m_max": 1e-6}
+
+
+#: the dense QP solver of the condensed QP (guidance/condensing.py), used when CasADi has it
+CONDENSED_QPSOL = "daqp"
 
 
 def rti_qpsol(qpsol: str) -> str:
@@ -123,9 +137,10 @@ class RealTimeIteration:
     """The RTI step of ``nlp`` (a fixed-horizon :class:`~apf_ocp.model.transcription.MultipleShooting`
     with p = [x_start, goal, t]) as two CasADi Functions:
 
-    ``prepare(w_bar, lam_g_bar, t) -> (H, grad_f, A, lba, uba, lbd, ubd)`` the QP at the shifted plan,
-    independent of the measurement (its rows in ``order``), and
-    ``feedback(x, w_bar, lam_w_bar, lam_g_bar, H, grad_f, A, lba, uba, lbd, ubd) -> (w, lam_w, lam_g)``
+    ``prepare(w_bar, lam_g_bar, t) -> (qp_matrices, qp_vectors)`` the QP at the shifted plan,
+    independent of the measurement, packed (``self.form``: the condensed QP of guidance/condensing.py
+    with DAQP, else HPIPM's stage QP, its rows in ``order``), and
+    ``feedback(x, w_bar, lam_w_bar, lam_g_bar, qp_matrices, qp_vectors) -> (w, lam_w, lam_g)``
     the measured state embedded and one QP solve.
     """
 
@@ -152,31 +167,29 @@ class RealTimeIteration:
         curved = sorted(set(range(ng)) - {r for k in range(nlp.N) for r in self.stage_rows[k][:nlp.nz]})
         hess = convex_blocks(ca.hessian(f + ca.dot(lam[curved], g[curved]), w)[0], nlp)
         lin = linearisation(w, p, lam, [g, ca.jacobian(g, w), ca.gradient(f, w), hess])
-        h_sp = hess.sparsity()
-        a_sp = ca.DM(lin.sparsity_out(1), 1.0)[order, :].sparsity()
-        self.qp = ca.conic("rti_qp", qpsol, {"h": h_sp, "a": a_sp}, qp_options(qpsol, self.structure))
+        j_sp, h_sp = lin.sparsity_out(1), hess.sparsity()
+        if condensable(nlp, nlp.initial_rows) and ca.has_conic(CONDENSED_QPSOL):  # dense, on the controls
+            self.qpsol = CONDENSED_QPSOL
+            self.form = CondensedQP(nlp, self.stage_rows, nlp.initial_rows, j_sp, h_sp, CONDENSED_QPSOL)
+        else:
+            self.form = StageQP(nlp, order, self.initial_rows, j_sp, h_sp, qpsol, qp_options(qpsol, self.structure))
+        self.qp = self.form.qp
 
         wb, lgb, t = ca.MX.sym("w_bar", nw), ca.MX.sym("lam_g_bar", ng), ca.MX.sym("t")
         p_bar = nlp.parameter_vector(wb[nlp.x_slice(0)], self.goal, t, w=wb)  # the plan's own x_0: no measurement
+        names = ["qp_matrices", "qp_vectors"]
+        # the QP's data from the linearisation, as SX: straight-line C, and faster in Python than MX's calls
+        sx = [ca.SX.sym("g", ng), ca.SX.sym("J", j_sp), ca.SX.sym("grad_f", nw), ca.SX.sym("H", h_sp),
+              ca.SX.sym("w_bar", nw)]
+        qp_data = ca.Function("rti_qp_data", sx, list(self.form.prepare(*sx)), ["g", "J", "grad_f", "H", "w_bar"], names)
         gv, jv, gf, hv = lin(wb, p_bar, lgb)
-        H = hv
-        lbg, ubg = ca.DM(nlp.lbg)[order], ca.DM(nlp.ubg)[order]
-        outs = [H, gf, jv[order, :], lbg - gv[order], ubg - gv[order], ca.DM(nlp.lbw) - wb, ca.DM(nlp.ubw) - wb]
-        names = ["H", "grad_f", "A", "lba", "uba", "lbd", "ubd"]
-        self.prepare = ca.Function("rti_prepare", [wb, lgb, t], outs, ["w_bar", "lam_g_bar", "t"], names)
+        self.prepare = ca.Function("rti_prepare", [wb, lgb, t], qp_data(gv, jv, gf, hv, wb),
+                                   ["w_bar", "lam_g_bar", "t"], names)
 
         x, lwb = ca.MX.sym("x", nx), ca.MX.sym("lam_w_bar", nw)
-        data = [ca.MX.sym(n, s) for n, s in zip(names, [self.prepare.sparsity_out(i) for i in range(7)])]
-        position = {r: i for i, r in enumerate(order)}
-        shift = ca.DM.zeros(ng, nx)  # the initial-state rows' bound shift x - x_bar_0, in QP row order
-        for i, r in enumerate(self.initial_rows):
-            shift[position[r], i] = 1.0
-        moved = ca.mtimes(shift, x - wb[nlp.x_slice(0)])
-        sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3] + moved, uba=data[4] + moved,
-                      lbx=data[5], ubx=data[6], x0=ca.DM.zeros(nw), lam_x0=lwb, lam_a0=lgb[order])
-        inverse = list(np.argsort(order))
-        self.feedback = ca.Function("rti_feedback", [x, wb, lwb, lgb] + data,
-                                    [wb + sol["x"], sol["lam_x"], sol["lam_a"][inverse]],
+        data = [ca.MX.sym(n, self.prepare.sparsity_out(i)) for i, n in enumerate(names)]
+        d, lam_w, lam_g = self.form.solve(*data, x - wb[nlp.x_slice(0)], lwb, lgb)
+        self.feedback = ca.Function("rti_feedback", [x, wb, lwb, lgb] + data, [wb + d, lam_w, lam_g],
                                     ["x", "w_bar", "lam_w_bar", "lam_g_bar"] + names, ["w", "lam_w", "lam_g"])
         # the step and its acceptance test (x, w_bar, lam_w_bar, lam_g_bar, t) -> (w, lam_w, lam_g, accept, viol, dual)
         w_new, lw_new, lg_new = self.iterate(x, wb, lwb, lgb, t)
@@ -185,6 +198,33 @@ class RealTimeIteration:
                                  [w_new, lw_new, lg_new, checked(w_new, viol, dual, RTI_PRIMAL_TOL, RTI_DUAL_TOL),
                                   viol, dual], ["x", "w_bar", "lam_w_bar", "lam_g_bar", "t"],
                                  ["w", "lam_w", "lam_g", "accept", "primal_violation", "dual_residual"])
+
+    def steps_function(self, kkt, primal_tol=RTI_PRIMAL_TOL, dual_tol=RTI_DUAL_TOL) -> ca.Function:
+        """``rti_steps(x, p, w_bar, lam_w_bar, lam_g_bar, qp_matrices, qp_vectors) -> (w, lam_w, lam_g, ok,
+        viol, dual, steps)``: the step of the prepared QP at the measured x, then further SQP steps from each
+        rejected one, at most RTI_MAX_STEPS in all, until one passes ``primal_tol`` / ``dual_tol`` of
+        ``kkt(w, p, lam_w, lam_g)`` (p the NLP's parameters, its last entry t): the first that passes with
+        ``ok`` = 1 and its number of steps, else the last with ``ok`` = 0 (the capture OCP's updates)."""
+        nlp = self.nlp
+        x, p = ca.MX.sym("x", nlp.nx), ca.MX.sym("p", nlp.np)
+        point = [ca.MX.sym("w", nlp.nw), ca.MX.sym("lw", nlp.nw), ca.MX.sym("lg", nlp.ng), ca.MX.sym("v"), ca.MX.sym("d")]
+        ins = [x, p] + point
+        rejected = ca.Function("rti_none", ins, point[:3] + [ca.MX(0)] + point[3:] + [ca.MX(RTI_MAX_STEPS)])
+        for steps in range(RTI_MAX_STEPS, 0, -1):
+            if steps > 1:  # one more step from the rejected one's point
+                new = list(self.iterate(x, *point[:3], p[-1]))
+            else:  # the first: the prepared QP
+                bar = [ca.MX.sym("w_bar", nlp.nw), ca.MX.sym("lam_w_bar", nlp.nw), ca.MX.sym("lam_g_bar", nlp.ng)]
+                data = [ca.MX.sym(self.prepare.name_out(i), self.prepare.sparsity_out(i)) for i in range(2)]
+                new = list(self.feedback(x, *bar, *data))
+            new += list(kkt(*new[:1], p, *new[1:3]))
+            keep = ca.Function(f"rti_kept_{steps}", ins, point[:3] + [ca.MX(1)] + point[3:] + [ca.MX(steps)])
+            outs = ca.Function.conditional(f"rti_or_step_{steps}", [rejected], keep)(
+                checked(new[0], new[3], new[4], primal_tol, dual_tol), x, p, *new)
+            rejected = ca.Function(f"rti_steps_{steps}", [x, p] + (bar + data if steps == 1 else point), outs)
+        return ca.Function("rti_steps", [x, p] + bar + data, rejected.call([x, p] + bar + data),
+                           ["x", "p", "w_bar", "lam_w_bar", "lam_g_bar"] + list(self.prepare.name_out()),
+                           ["w", "lam_w", "lam_g", "ok", "primal_violation", "dual_residual", "steps"])
 
     def fallback_stats(self) -> dict:
         """The stats of the fallback's full solve from its last call (empty before one)."""
@@ -199,10 +239,11 @@ class RealTimeIteration:
 
     def update(self, x, t, w_bar, lam_w_bar, lam_g_bar, full_solve, data=None):
         """The RTI step with its fallback, as symbols: a dict of the new ``x`` (plan), ``lam_x``,
-        ``lam_g``, ``ok``, ``viol``, ``dual`` (KKT check at the measured state) and ``rti_step`` (1 when
-        the RTI step was accepted, 0 when the full solve ran).  ``full_solve(x, w, lam_w,
-        lam_g, t)`` is the full warm solve (an nlpsol call's outputs) run instead when the RTI step
-        fails its bounds; its point is checked against the strict bounds of the RH update.  ``data``:
+        ``lam_g``, ``ok``, ``viol``, ``dual`` (KKT check at the measured state) and ``rti_step`` (the SQP
+        steps to the accepted plan, at most RTI_MAX_STEPS; -1 when the least violated step's plan is held;
+        0 when the full solve ran).  ``full_solve(x, w, lam_w, lam_g, t)`` is the full warm solve (an
+        nlpsol call's outputs) run when no step passes and none is held; its point is checked against
+        the strict bounds of the RH update.  ``data``:
         the QP of ``prepare`` made beforehand (symbols), else it is formed here."""
         nlp, nx, nw, ng = self.nlp, self.nlp.nx, self.nlp.nw, self.nlp.ng
         kkt = nlp.kkt_function()
@@ -217,16 +258,34 @@ class RealTimeIteration:
         ws, lws, lgs = ca.MX.sym("w", nw), ca.MX.sym("lw", nw), ca.MX.sym("lg", ng)
         rs, rlw, rlg, rv, rd = (ca.MX.sym("w_rti", nw), ca.MX.sym("lw_rti", nw), ca.MX.sym("lg_rti", ng),
                                 ca.MX.sym("viol"), ca.MX.sym("dual"))
-        ins = [xs, ts, ws, lws, lgs, rs, rlw, rlg, rv, rd]
+        best = [ca.MX.sym("w_best", nw), ca.MX.sym("lw_best", nw), ca.MX.sym("lg_best", ng), ca.MX.sym("viol_best"),
+                ca.MX.sym("dual_best")]  # the least violated step so far
+        ins = [xs, ts, ws, lws, lgs, rs, rlw, rlg, rv, rd] + best
         sol = full_solve(xs, ws, lws, lgs, ts)
         fv, fd = kkt(sol["x"], nlp.parameter_vector(xs, self.goal, ts, w=ws), sol["lam_x"], sol["lam_g"])
         full = ca.Function("rti_fallback", ins, [sol["x"], sol["lam_x"], sol["lam_g"],
                                                  checked(sol["x"], fv, fd, KKT_PRIMAL_TOL, KKT_DUAL_TOL), fv, fd,
                                                  ca.MX(0)])
-        keep = ca.Function("rti_accept", ins, [rs, rlw, rlg, ca.MX(1), rv, rd, ca.MX(1)])
         self.fallback = full
-        outs = ca.Function.conditional("rti_or_full", [full], keep)(accept, x, t, w_bar, lam_w_bar, lam_g_bar,
-                                                                    w, lw, lg, viol, dual)
+        # after RTI_MAX_STEPS rejected steps: the least violated one's plan when its violation is at most
+        # RTI_APPLY_TOL (the next update steps on from it), else the full solve
+        held = ca.Function("rti_held", ins, best[:3] + [ca.MX(1)] + best[3:] + [ca.MX(-1)])
+        rejected = ca.Function("rti_last", ins, ca.Function.conditional("rti_held_or_full", [full], held)(
+            checked(best[0], best[3], best[4], RTI_APPLY_TOL, ca.inf), *ins))
+        for steps in range(RTI_MAX_STEPS, 1, -1):  # a rejected step: another SQP step from it, at most
+            # RTI_MAX_STEPS in all (each a linearisation and a QP)
+            w2, lw2, lg2 = self.iterate(xs, rs, rlw, rlg, ts)
+            v2, d2 = kkt(w2, nlp.parameter_vector(xs, self.goal, ts, w=ws), lw2, lg2)
+            better = v2 < best[3]  # (a NaN is never better)
+            kept = [ca.if_else(better, new, old) for new, old in zip((w2, lw2, lg2, v2, d2), best)]
+            keep = ca.Function(f"rti_accept_{steps}", ins, [rs, rlw, rlg, ca.MX(1), rv, rd, ca.MX(steps)])
+            outs = ca.Function.conditional(f"rti_or_more_{steps}", [rejected], keep)(
+                checked(w2, v2, d2, RTI_PRIMAL_TOL, RTI_DUAL_TOL), xs, ts, ws, lws, lgs, w2, lw2, lg2, v2, d2, *kept)
+            rejected = ca.Function(f"rti_step_{steps}", ins, outs)
+        keep = ca.Function("rti_accept", ins, [rs, rlw, rlg, ca.MX(1), rv, rd, ca.MX(1)])
+        first = ca.if_else(viol == viol, viol, ca.inf)  # a NaN violation: any later step is better
+        outs = ca.Function.conditional("rti_or_full", [rejected], keep)(accept, x, t, w_bar, lam_w_bar, lam_g_bar,
+                                                                        w, lw, lg, viol, dual, w, lw, lg, first, dual)
         return dict(zip(["x", "lam_x", "lam_g", "ok", "viol", "dual", "rti_step"], outs))
 
 

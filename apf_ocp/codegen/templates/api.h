@@ -46,10 +46,14 @@ typedef struct {
     long saturated;         /* APF / continuous steps whose command was clipped */
     long threshold_holds;   /* APF steps inside the control threshold */
     long stalls, oscillations, escape_steps, sail_solved, sail_fallback;
-    long rti_steps;         /* hybrid.scheme = "rti": warm updates whose one SQP step was accepted */
-    long rti_fallbacks;     /* ... and those that ran the full solve instead */
+    long rti_steps;         /* hybrid.scheme = "rti": warm updates whose SQP steps (at most RTI_MAX_STEPS) were accepted */
+    long rti_fallbacks;     /* ... and those whose steps were not: rti_held, or the full solve */
     long capture_updates;   /* time-to-go terminal: end-game updates by the capture OCP */
     long capture_failures;  /* capture solves that failed their KKT check (the RH update ran instead) */
+    long rti_held;          /* rti_fallbacks that applied the last SQP step's plan (rti.py: RTI_APPLY_TOL) */
+    long capture_rti_steps; /* capture updates after the first by one accepted RTI step */
+    long capture_rti_fallbacks;  /* ... and by the full solve instead */
+    long capture_rescues;   /* failed RH updates that tried the capture OCP */
     int replanned;          /* 1 when the last step ran an update */
     double last_update_s;   /* wall time of the last update [s], with the next one's RTI preparation */
     double last_feedback_s; /* ... from its call to its controls: without that preparation [s] */

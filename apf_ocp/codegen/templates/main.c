@@ -162,7 +162,7 @@ static double maximum(const double* v, long n) {
 int main(int argc, char** argv) {
     @NAME@_fn pf[4] = {@UNAME@_FN(@NAME@_plant_step_path), @UNAME@_FN(@NAME@_plant_step),
                         @UNAME@_FN(@NAME@_plant_velocity), @UNAME@_FN(@NAME@_plant_limits)};
-    int trajectory = 0, repeat = 1, a;
+    int trajectory = 0, update_times = 0, repeat = 1, a;
     double solve_median = 0.0;
     @NAME@_workspace* ws;
     const @NAME@_info* info;
@@ -176,9 +176,10 @@ int main(int argc, char** argv) {
     int status = 0, i, last_status = 0;
     for (a = 1; a < argc; ++a) {
         if (strcmp(argv[a], "--trajectory") == 0) trajectory = 1;
+        else if (strcmp(argv[a], "--update-times") == 0) update_times = 1;
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc) repeat = atoi(argv[++a]);
         else if (strcmp(argv[a], "--t-max") == 0 && a + 1 < argc) t_max = atof(argv[++a]);
-        else { fprintf(stderr, "usage: %s [--trajectory] [--repeat N] [--t-max SECONDS]\n", argv[0]); return 2; }
+        else { fprintf(stderr, "usage: %s [--trajectory] [--update-times] [--repeat N] [--t-max SECONDS]\n", argv[0]); return 2; }
     }
     if (repeat < 1) repeat = 1;
     memcpy(plant.fns, pf, sizeof(pf));
@@ -317,6 +318,16 @@ int main(int argc, char** argv) {
         printf("  \"x_distance_from_goal\": %.17g,\n  \"position_error\": %.17g,\n  \"final_speed\": %.17g,\n",
                fabs(dx), pe, fs);
         printf("  \"steps\": %ld,\n  \"updates\": %ld,\n  \"fallbacks\": %ld,\n", info->steps, info->updates, info->fallbacks);
+        /* the largest after the run's first update (the hybrid's first is its cold solve at the start) */
+        printf("  \"update_max_after_first_us\": %.6g,\n", n_updates > 1 ? 1e6 * maximum(update_s + 1, n_updates - 1) : 0.0);
+        if (update_times) {  /* --update-times: every update's time and its feedback's [us] */
+            long j;
+            printf("  \"update_us\": [");
+            for (j = 0; j < n_updates; ++j) printf("%s%.6g", j ? ", " : "", 1e6 * update_s[j]);
+            printf("],\n  \"feedback_us\": [");
+            for (j = 0; j < n_updates; ++j) printf("%s%.6g", j ? ", " : "", 1e6 * feedback_s[j]);
+            printf("],\n");
+        }
         printf("  \"update_median_us\": %.6g,\n  \"update_max_us\": %.6g,\n", 1e6 * median(update_s, n_updates), 1e6 * maximum(update_s, n_updates));
         /* the update's feedback: from the measurement to its controls, without the next update's preparation */
         printf("  \"feedback_median_us\": %.6g,\n  \"feedback_max_us\": %.6g,\n", 1e6 * median(feedback_s, n_updates), 1e6 * maximum(feedback_s, n_updates));
@@ -326,11 +337,13 @@ int main(int argc, char** argv) {
                "\"nlp_failures\": %ld, \"cold_retries\": %ld, \"over_budget\": %ld, \"saturated\": %ld, \"threshold_holds\": %ld, "
                "\"stalls\": %ld, \"oscillations\": %ld, \"escape_steps\": %ld, \"sail_solved\": %ld, "
                "\"sail_fallback\": %ld, \"limited_steps\": %ld, \"max_command_ratio\": %.17g, \"rti_steps\": %ld, "
-               "\"rti_fallbacks\": %ld, \"capture_updates\": %ld, \"capture_failures\": %ld},\n",
+               "\"rti_fallbacks\": %ld, \"rti_held\": %ld, \"capture_updates\": %ld, \"capture_failures\": %ld, "
+               "\"capture_rti_steps\": %ld, \"capture_rti_fallbacks\": %ld, \"capture_rescues\": %ld},\n",
                info->steps, info->updates, info->fallbacks, info->fallback_steps, info->nlp_failures,
                info->cold_retries, info->over_budget, info->saturated, info->threshold_holds, info->stalls, info->oscillations,
                info->escape_steps, info->sail_solved, info->sail_fallback, limited, max_ratio, info->rti_steps,
-               info->rti_fallbacks, info->capture_updates, info->capture_failures);
+               info->rti_fallbacks, info->rti_held, info->capture_updates, info->capture_failures, info->capture_rti_steps,
+               info->capture_rti_fallbacks, info->capture_rescues);
         printf("  \"kkt\": {\"primal_violation\": %.6g, \"dual_residual\": %.6g}", info->primal_violation,
                info->dual_residual);
         if (@UNAME@_METHOD == 3)

@@ -16,12 +16,15 @@
 #define FN_TIME_LEFT (2 + 2 * @UNAME@_RTI)
 #define FN_CAPTURE (3 + 2 * @UNAME@_RTI)
 #define FN_APPLIED (2 + 2 * @UNAME@_RTI + 2 * @UNAME@_CAPTURE)
+#define FN_GUESS (FN_APPLIED + (@UNAME@_N_PREV > 0))
+#define FN_CAPTURE_PREPARE (FN_GUESS + 1)
+#define FN_CAPTURE_FEEDBACK (FN_GUESS + 2)
 #define N_PREV_MAX (@UNAME@_N_PREV > 0 ? @UNAME@_N_PREV : 1)
 /* the longest plan applied at once: APPLIED RH intervals, or all of the capture's */
 #define PLAN_MAX (@UNAME@_APPLIED > @UNAME@_CAPTURE_NODES ? @UNAME@_APPLIED : @UNAME@_CAPTURE_NODES)
 
 struct @NAME@_workspace {
-    @NAME@_fn fns[7];
+    @NAME@_fn fns[10];
     int n_fns;
     @NAME@_scratch scratch;
     @NAME@_info info;
@@ -37,12 +40,19 @@ struct @NAME@_workspace {
     double left;          /* time-to-go terminal: the time left after the last RH plan's horizon [s] */
     int left_valid;
     double capture_w[@UNAME@_CAPTURE_NW], capture_w_next[@UNAME@_CAPTURE_NW];
+    double capture_lam_w[@UNAME@_CAPTURE_NW], capture_lam_w_next[@UNAME@_CAPTURE_NW];
+    double capture_lam_g[@UNAME@_CAPTURE_NG], capture_lam_g_next[@UNAME@_CAPTURE_NG];
     int capture_last;     /* 1 while the end game's last capture plan is in capture_w */
+    double capture_applied;  /* how many of its intervals that plan applies */
+    /* hybrid.scheme = "rti": the next capture update's QP at the last plan re-timed (Capture.prepare) */
+    double cprep_w[@UNAME@_CAPTURE_NW], cprep_lam_w[@UNAME@_CAPTURE_NW], cprep_lam_g[@UNAME@_CAPTURE_NG];
+    double cprep_mats[@UNAME@_CAPTURE_NMAT], cprep_vecs[@UNAME@_CAPTURE_NVEC], cprep_t;
+    int cprepared;
+    int plan_capture;     /* 1 while the plan in plan_u is a capture plan (u_prev reads capture_w), 0 an RH plan */
     int dry_run;          /* 1 in create's dry run: no time budget, so that every solver runs once */
     /* hybrid.scheme = "rti": the next warm update's QP, prepared at prep_t right after a plan */
     double prep_w[@UNAME@_NW], prep_lam_w[@UNAME@_NW], prep_lam_g[@UNAME@_NG], prep_t;
-    double prep_H[@UNAME@_RTI_NH], prep_grad_f[@UNAME@_NW], prep_A[@UNAME@_RTI_NA];
-    double prep_lba[@UNAME@_NG], prep_uba[@UNAME@_NG], prep_lbd[@UNAME@_NW], prep_ubd[@UNAME@_NW];
+    double prep_mats[@UNAME@_RTI_NMAT], prep_vecs[@UNAME@_RTI_NVEC];  /* the QP, packed (guidance/condensing.py) */
     int prepared;
     /* hybrid.rate_limit: the control applied last, in the NLP's controls (the next plan's u_{-1}) */
     double applied[N_PREV_MAX];
@@ -62,6 +72,9 @@ static double @NAME@_now(void) {
 
 #if @UNAME@_METHOD == METHOD_HYBRID
 static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
+#if @UNAME@_CAPTURE
+static void @NAME@_capture_prepare_at(@NAME@_workspace* ws, double t_next);
+#endif
 #endif
 
 @NAME@_workspace* @NAME@_create(void) {
@@ -85,6 +98,13 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
 #if @UNAME@_N_PREV
     { @NAME@_fn f = @UNAME@_FN(@NAME@_applied_control); ws->fns[FN_APPLIED] = f; ws->n_fns = FN_APPLIED + 1; }
 #endif
+#if @UNAME@_CAPTURE
+    { @NAME@_fn f = @UNAME@_FN(@NAME@_rh_guess); ws->fns[FN_GUESS] = f; ws->n_fns = FN_GUESS + 1; }
+#endif
+#if @UNAME@_CAPTURE_RTI
+    { @NAME@_fn f = @UNAME@_FN(@NAME@_capture_prepare), g = @UNAME@_FN(@NAME@_capture_feedback);
+      ws->fns[FN_CAPTURE_PREPARE] = f; ws->fns[FN_CAPTURE_FEEDBACK] = g; ws->n_fns = FN_CAPTURE_FEEDBACK + 1; }
+#endif
 #else
     { @NAME@_fn f = @UNAME@_FN(@NAME@_ocp_plan); ws->fns[0] = f; ws->n_fns = 1; }
 #endif
@@ -101,6 +121,17 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state);
     if (@UNAME@_RTI) @NAME@_update(ws, @UNAME@_HYBRID_STEP, @NAME@_X0);
 #if @UNAME@_CAPTURE
     if (ws->has_previous) { ws->left = 0.0; ws->left_valid = 1; @NAME@_update(ws, 0.0, @NAME@_X0); }
+#if @UNAME@_CAPTURE_RTI
+    if (!ws->capture_last) {  /* the capture's RTI QP once even when that solve failed: from its last point */
+        memcpy(ws->capture_w, ws->capture_w_next, sizeof(ws->capture_w));
+        memcpy(ws->capture_lam_w, ws->capture_lam_w_next, sizeof(ws->capture_lam_w));
+        memcpy(ws->capture_lam_g, ws->capture_lam_g_next, sizeof(ws->capture_lam_g));
+        ws->capture_applied = 1;
+        ws->capture_last = 1;
+        @NAME@_capture_prepare_at(ws, 0.0);
+    }
+    if (ws->cprepared) @NAME@_update(ws, ws->cprep_t, @NAME@_X0);
+#endif
 #endif
     ws->dry_run = 0;
 #endif
@@ -154,7 +185,7 @@ int @NAME@_reset(@NAME@_workspace* ws, const double* x0) {
 #endif
 #if @UNAME@_METHOD == METHOD_HYBRID
     ws->has_previous = 0; ws->plan_left = 0; ws->plan_next = 0; ws->fallback_left = 0;
-    ws->left = 0.0; ws->left_valid = 0; ws->capture_last = 0; ws->prepared = 0;
+    ws->left = 0.0; ws->left_valid = 0; ws->capture_last = 0; ws->prepared = 0; ws->cprepared = 0; ws->plan_capture = 0;
     memset(ws->applied, 0, sizeof(ws->applied));
     memset(ws->w, 0, sizeof(ws->w)); memset(ws->lam_w, 0, sizeof(ws->lam_w)); memset(ws->lam_g, 0, sizeof(ws->lam_g));
 #endif
@@ -191,41 +222,90 @@ static void @NAME@_fallback(@NAME@_workspace* ws) {
 }
 
 #if @UNAME@_CAPTURE
+/* The capture's RTI preparation for the update at t_next (Capture.prepare): none once a plan applies all N. */
+static void @NAME@_capture_prepare_at(@NAME@_workspace* ws, double t_next) {
+    ws->cprepared = 0;
+#if @UNAME@_CAPTURE_RTI
+    if (ws->capture_last && ws->capture_applied < @UNAME@_CAPTURE_NODES) {
+        const double* in[5];
+        double* out[5];
+        in[0] = ws->capture_w; in[1] = ws->capture_lam_w; in[2] = ws->capture_lam_g; in[3] = &ws->capture_applied;
+        in[4] = &t_next;
+        out[0] = ws->cprep_w; out[1] = ws->cprep_lam_w; out[2] = ws->cprep_lam_g; out[3] = ws->cprep_mats;
+        out[4] = ws->cprep_vecs;
+        ws->cprepared = @NAME@_call(&ws->scratch, &ws->fns[FN_CAPTURE_PREPARE], in, 5, out, 5) == 0;
+        ws->cprep_t = t_next;
+    }
+#else
+    (void) t_next;
+#endif
+}
+
 /* The end game (HybridGuidance._capture): the capture OCP once the last RH plan left at most CAPTURE_WITHIN
-   horizons after its end, and on while its plans pass.  1 when it made the plan (or fell back to the APF),
-   0 when the RH update is to run instead (cold: the law has left its plan). */
-static int @NAME@_capture(@NAME@_workspace* ws, double t, const double* state, double t0) {
+   horizons after its end, and on while its plans pass; after the first capture plan one RTI step from it
+   re-timed (capture_feedback), the full solve when that step fails.  With rescue = 1 (the RH update failed)
+   once the last plan's time left is within CAPTURE_RESCUE_S (a cold failure seeds it with the APF's rollout).
+   1 when it made the plan (or fell back to the APF), 0 when the RH update is to run instead (cold). */
+static int @NAME@_capture(@NAME@_workspace* ws, double t, const double* state, double t0, int rescue) {
     double has_last = ws->capture_last, left = ws->left_valid ? ws->left : 0.0, dt = 0, applied = 0;
     double ok = 0, viol = 0, dual = 0;
-    const double* in[7];
-    double* out[7];
-    int rc, i, n;
-    if (!ws->capture_last && !(ws->left_valid && ws->has_previous && ws->left <= @UNAME@_CAPTURE_WITHIN_S)) return 0;
-    in[0] = state; in[1] = &t; in[2] = ws->capture_w; in[3] = &has_last; in[4] = ws->w; in[5] = &left;
-    in[6] = ws->applied;
-    out[0] = ws->plan_u; out[1] = &dt; out[2] = &applied; out[3] = ws->capture_w_next; out[4] = &ok;
-    out[5] = &viol; out[6] = &dual;
-    rc = @NAME@_call(&ws->scratch, &ws->fns[FN_CAPTURE], in, 7, out, 7);
-    ws->has_previous = 0; ws->left_valid = 0;
+    const double* in[8];
+    double* out[9];
+    int rc = 1, i, n;
+    if (rescue) {
+        if (ws->capture_last || !ws->left_valid || ws->left > @UNAME@_CAPTURE_RESCUE_S) return 0;
+        ws->info.capture_rescues++;
+        if (!ws->has_previous) {  /* the plan to stretch: the APF's rollout from here */
+            in[0] = state; in[1] = &t; in[2] = ws->applied; out[0] = ws->w;
+            if (@NAME@_call(&ws->scratch, &ws->fns[FN_GUESS], in, 3, out, 1)) return 0;
+        }
+    } else if (!ws->capture_last && !(ws->left_valid && ws->has_previous && ws->left <= @UNAME@_CAPTURE_WITHIN_S)) {
+        return 0;
+    }
+    out[0] = ws->plan_u; out[1] = &dt; out[2] = &applied; out[3] = ws->capture_w_next; out[4] = ws->capture_lam_w_next;
+    out[5] = ws->capture_lam_g_next; out[6] = &ok; out[7] = &viol; out[8] = &dual;
+#if @UNAME@_CAPTURE_RTI
+    if (ws->capture_last) {  /* one SQP step from the last plan re-timed (Capture.rti_step) */
+        if (!ws->cprepared || fabs(ws->cprep_t - t) > 1e-9) @NAME@_capture_prepare_at(ws, t);
+        if (ws->cprepared) {
+            in[0] = state; in[1] = &t; in[2] = ws->cprep_w; in[3] = ws->cprep_lam_w; in[4] = ws->cprep_lam_g;
+            in[5] = ws->cprep_mats; in[6] = ws->cprep_vecs; in[7] = ws->applied;
+            rc = @NAME@_call(&ws->scratch, &ws->fns[FN_CAPTURE_FEEDBACK], in, 8, out, 9);
+        }
+        if (!rc && ok != 0) ws->info.capture_rti_steps++; else ws->info.capture_rti_fallbacks++;
+    }
+#endif
+    if (rc || ok == 0) {
+        in[0] = state; in[1] = &t; in[2] = ws->capture_w; in[3] = &has_last; in[4] = ws->w; in[5] = &left;
+        in[6] = ws->applied;
+        rc = @NAME@_call(&ws->scratch, &ws->fns[FN_CAPTURE], in, 7, out, 9);
+    }
+    ws->has_previous = 0; ws->left_valid = 0;  /* a failed rescue is not tried again before the next plan */
     ws->info.primal_violation = viol; ws->info.dual_residual = dual;
     if (rc || ok == 0) {
         ws->info.capture_failures++;
-        ws->capture_last = 0;
+        ws->capture_last = 0; ws->cprepared = 0;
         return 0;
     }
     if (!ws->dry_run && @NAME@_now() - t0 > @UNAME@_TIME_BUDGET_S) {
         ws->info.over_budget++;
-        ws->capture_last = 0;
+        ws->capture_last = 0; ws->cprepared = 0;
         @NAME@_fallback(ws);
         return 1;
     }
     ws->info.capture_updates++;
     memcpy(ws->capture_w, ws->capture_w_next, sizeof(ws->capture_w));
+    memcpy(ws->capture_lam_w, ws->capture_lam_w_next, sizeof(ws->capture_lam_w));
+    memcpy(ws->capture_lam_g, ws->capture_lam_g_next, sizeof(ws->capture_lam_g));
     ws->capture_last = 1;
+    ws->capture_applied = applied;
     n = (int) applied;
     for (i = 0; i < n; ++i) ws->plan_dt[i] = dt;
     ws->plan_left = n;
     ws->plan_next = 0;
+    ws->plan_capture = 1;
+    ws->info.last_feedback_s = @NAME@_now() - t0;  /* the controls are known: the rest is for the next update */
+    @NAME@_capture_prepare_at(ws, t + n * dt);
     return 1;
 }
 #endif
@@ -242,8 +322,10 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     ws->info.replanned = 1;
     ws->info.updates++;
 #if @UNAME@_CAPTURE
-    if (@NAME@_capture(ws, t, state, t0)) {
-        ws->info.last_update_s = ws->info.last_feedback_s = @NAME@_now() - t0;
+    ws->info.last_feedback_s = -1.0;
+    if (@NAME@_capture(ws, t, state, t0, 0)) {
+        ws->info.last_update_s = @NAME@_now() - t0;
+        if (ws->info.last_feedback_s < 0) ws->info.last_feedback_s = ws->info.last_update_s;
         return;
     }
     warm = ws->has_previous ? 1.0 : 0.0;
@@ -257,21 +339,22 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     out[4] = ws->lam_g_next; out[5] = &ok; out[6] = &viol; out[7] = &dual; out[8] = &rti_step;
 #if @UNAME@_RTI
     if (warm == 1.0 && ws->prepared && fabs(ws->prep_t - t) < 1e-6) {  /* the feedback phase only */
-        const double* fin[12];
+        const double* fin[7];
         double* fout[10];
         fin[0] = state; fin[1] = &t; fin[2] = ws->prep_w; fin[3] = ws->prep_lam_w; fin[4] = ws->prep_lam_g;
-        fin[5] = ws->prep_H; fin[6] = ws->prep_grad_f; fin[7] = ws->prep_A; fin[8] = ws->prep_lba;
-        fin[9] = ws->prep_uba; fin[10] = ws->prep_lbd; fin[11] = ws->prep_ubd;
+        fin[5] = ws->prep_mats; fin[6] = ws->prep_vecs;
         for (rc = 0; rc < 8; ++rc) fout[rc] = out[rc];
         fout[8] = &rti_step; fout[9] = &left_now;
-        rc = @NAME@_call(&ws->scratch, &ws->fns[FN_FEEDBACK], fin, 12, fout, 10);
+        rc = @NAME@_call(&ws->scratch, &ws->fns[FN_FEEDBACK], fin, 7, fout, 10);
         fed = !rc;
     } else
 #endif
     rc = @NAME@_call(&ws->scratch, &ws->fns[0], in, 6, out, 8 + @UNAME@_RTI);
     ws->prepared = 0;
     if (@UNAME@_RTI && warm == 1.0 && !rc) {  /* hybrid.scheme = "rti": the step taken, or the full solve instead */
-        if (rti_step != 0) ws->info.rti_steps++; else ws->info.rti_fallbacks++;
+        /* rti_step: the SQP steps to an accepted plan; -1 the last step's plan held; 0 the full solve ran */
+        if (rti_step > 0) ws->info.rti_steps++; else ws->info.rti_fallbacks++;
+        ws->info.rti_held += rti_step < 0;
     }
     if ((rc || ok == 0) && warm == 1.0) {  /* a warm start can lead the solver astray: once more, cold */
         ws->info.cold_retries++;
@@ -282,6 +365,14 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     ws->info.primal_violation = viol; ws->info.dual_residual = dual;
     if (rc || ok == 0) {
         ws->info.nlp_failures++;
+#if @UNAME@_CAPTURE
+        /* near the end its braking rows may no longer hold from here, the capture's may (HybridGuidance._replan) */
+        if (@NAME@_capture(ws, t, state, t0, 1)) {
+            ws->info.last_update_s = @NAME@_now() - t0;
+            if (ws->info.last_feedback_s < 0) ws->info.last_feedback_s = ws->info.last_update_s;
+            return;
+        }
+#endif
         ok = 0;
     } else if (!ws->dry_run && @NAME@_now() - t0 > @UNAME@_TIME_BUDGET_S) {
         ws->info.over_budget++;
@@ -298,6 +389,7 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
     ws->has_previous = 1;
     ws->plan_left = @UNAME@_APPLIED;
     ws->plan_next = 0;
+    ws->plan_capture = 0;
     ws->info.last_feedback_s = @NAME@_now() - t0;  /* the controls are known: the rest is for the next update */
 #if @UNAME@_CAPTURE
     if (fed) {
@@ -313,15 +405,14 @@ static void @NAME@_update(@NAME@_workspace* ws, double t, const double* state) {
 #if @UNAME@_RTI
     {   /* the next warm update's preparation: the shifted plan and its QP, at the time it will run */
         const double* pin[4];
-        double* pout[10];
+        double* pout[5];
         int i;
         double t_next = t;
         for (i = 0; i < @UNAME@_APPLIED; ++i) t_next += ws->plan_dt[i];
         pin[0] = ws->w; pin[1] = ws->lam_w; pin[2] = ws->lam_g; pin[3] = &t_next;
-        pout[0] = ws->prep_w; pout[1] = ws->prep_lam_w; pout[2] = ws->prep_lam_g; pout[3] = ws->prep_H;
-        pout[4] = ws->prep_grad_f; pout[5] = ws->prep_A; pout[6] = ws->prep_lba; pout[7] = ws->prep_uba;
-        pout[8] = ws->prep_lbd; pout[9] = ws->prep_ubd;
-        ws->prepared = @NAME@_call(&ws->scratch, &ws->fns[FN_PREPARE], pin, 4, pout, 10) == 0;
+        pout[0] = ws->prep_w; pout[1] = ws->prep_lam_w; pout[2] = ws->prep_lam_g; pout[3] = ws->prep_mats;
+        pout[4] = ws->prep_vecs;
+        ws->prepared = @NAME@_call(&ws->scratch, &ws->fns[FN_PREPARE], pin, 4, pout, 5) == 0;
         ws->prep_t = t_next;
     }
 #endif
@@ -364,7 +455,13 @@ int @NAME@_step(@NAME@_workspace* ws, double t, const double* state, double* con
             rc = @UNAME@_OK;
         }
 #if @UNAME@_N_PREV
-        if (rc >= 0) {  /* the rate limit's u_{-1} of the next plan (HybridGuidance.__call__) */
+        if (rc == @UNAME@_OK) {  /* the rate limit's u_{-1} of the next plan (HybridGuidance.__call__): a plan
+                                    step's own control, in the NLP's controls, where the shift finds it */
+            int i, k = ws->plan_next - 1;
+            const double* src = ws->plan_capture ? ws->capture_w + @UNAME@_CAPTURE_U0 + k * @UNAME@_CAPTURE_USTRIDE
+                                                 : ws->w + @UNAME@_RH_U0 + k * @UNAME@_RH_USTRIDE;
+            for (i = 0; i < @UNAME@_N_PREV; ++i) ws->applied[i] = src[i];
+        } else if (rc >= 0) {  /* an APF step: its command brought into the thrust disk (planned_control) */
             const double* ain[1];
             double* aout[1];
             ain[0] = control_out; aout[0] = ws->applied;
