@@ -106,6 +106,10 @@ class Capture:
             p0 = self.nlp.parameter_vector(np.zeros(nx), list(scenario.goal) + [0.0] * (nx - 2), 0.0)
             self.rti = RealTimeIteration(self.nlp, self.aim(scenario, p0)[nx:2 * nx], rti_qpsol(hyb.qpsol))
             self.steps = self.rti.steps_function(self.kkt)  # SQP steps to the RTI's bounds (rti.py)
+            nlp = self.nlp  # the re-timing of the last plan (retimed_plan), compiled: no update pays for it
+            w, lw, lg, n = ca.SX.sym("w", nlp.nw), ca.SX.sym("lam_w", nlp.nw), ca.SX.sym("lam_g", nlp.ng), ca.SX.sym("n")
+            self._retime = ca.Function("capture_retimed", [w, lw, lg, n],
+                                       list(retimed_plan(nlp, self.rti.stage_rows, w, lw, lg, n, hyb.dt)))
         self.build_s = time.perf_counter() - tic
 
     def guess(self, x, plan_w, plan_nlp, time_left: float, previous=None) -> np.ndarray:
@@ -152,8 +156,9 @@ class Capture:
         return [(np.asarray(controls[k], float), dt) for k in range(self.applied)]
 
     def retimed(self):
-        """The last plan (w, lam_w, lam_g) moved to the next update (:func:`retimed_plan`)."""
-        return retimed_plan(self.nlp, self.rti.stage_rows, self.last, *self.multipliers, self.applied, self.hyb.dt)
+        """The last plan (w, lam_w, lam_g) moved to the next update (:func:`retimed_plan`, compiled once
+        in __init__ as a Function of (w, lam_w, lam_g, applied): on DM numbers, element by element, it took 10 ms)."""
+        return tuple(np.asarray(v, float).ravel() for v in self._retime(self.last, *self.multipliers, self.applied))
 
     def prepare(self, t_next: float) -> None:
         """The RTI's preparation for the update at ``t_next`` [s]: the QP at the re-timed last plan."""
