@@ -102,50 +102,17 @@ def thesis_port(scenario) -> dict:
 
 
 def rockit_peer(scenario) -> dict:
-    """The scenario's OCP in rockit: from the first rockit call to the end of its first solve."""
-    import casadi as ca
-    from rockit import FreeTime, MultipleShooting, Ocp
+    """The scenario's OCP in rockit (:func:`.rockit_ocp.rockit_sailboat`): from the first rockit call
+    to the end of its first solve."""
+    from .rockit_ocp import rockit_sailboat
 
     stream, bars, wind, boat = _sailboat_on_a_stream(scenario)
-    tic = time.perf_counter()
-    W, beta, h = wind.speed, wind.direction, stream.width
-    (ax, ay), (bx, by) = scenario.start, scenario.goal
-    t_guess = 15.0
-    ocp = Ocp(T=FreeTime(t_guess))
-    x, y, vx, vy = (ocp.state() for _ in range(4))
-    theta, drag = ocp.control(), ocp.control()
-    current = 4 * stream.u_max * y * (h - y) / h ** 2
-    for b in bars:
-        current += b.u_max * ca.exp(-((x - b.xc) ** 2 / (2 * b.sigma_x ** 2) + (y - b.yc) ** 2 / (2 * b.sigma_y ** 2)))
-    push = W * ca.cos(theta - beta)
-    ocp.set_der(x, current + vx)
-    ocp.set_der(y, vy)
-    ocp.set_der(vx, push * ca.cos(theta))
-    ocp.set_der(vy, push * ca.sin(theta) - drag)
-    for s, v in ((x, ax), (y, ay), (vx, 0.0), (vy, 0.0)):
-        ocp.subject_to(ocp.at_t0(s) == v)
-    for s, v in ((x, bx), (y, by), (vx, 0.0), (vy, 0.0)):
-        ocp.subject_to(ocp.at_tf(s) == v)
-    half = math.radians(boat.sail_half_range_deg)
-    ocp.subject_to(beta - half <= (theta <= beta + half))
-    ocp.subject_to(0 <= (drag <= boat.drag_max))
-    ocp.subject_to(0 <= (y <= h))
-    ocp.subject_to(ocp.T >= 1e-3)
-    ocp.set_initial(x, ax + (bx - ax) * ocp.t / t_guess)
-    ocp.set_initial(y, ay + (by - ay) * ocp.t / t_guess)
-    ocp.set_initial(theta, beta)
-    ocp.add_objective(ocp.T)
-    ocp.solver("ipopt", {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8}})
-    ocp.method(MultipleShooting(N=scenario.ocp.nodes, M=1, intg="rk"))
-    build = time.perf_counter() - tic
-    tic2 = time.perf_counter()
-    try:
-        sol = ocp.solve()
-        t_f, ok, note = float(sol.value(ocp.T)), True, ""
-    except Exception as exc:  # rockit raises on a failed solve
-        t_f, ok, note = float("nan"), False, str(exc).splitlines()[0][:200]
-    return {"t_f": t_f, "success": ok, "build_s": build, "solve_s": time.perf_counter() - tic2,
-            "iterations": 0, "note": note or "rockit MultipleShooting, IPOPT, sandbars included"}
+    params = {"width": stream.width, "u_max": stream.u_max,
+              "sandbars": [{k: getattr(b, k) for k in ("xc", "yc", "sigma_x", "sigma_y", "u_max")} for b in bars],
+              "wind_speed": wind.speed, "wind_direction": wind.direction,
+              "sail_half_range": math.radians(boat.sail_half_range_deg), "drag_max": boat.drag_max,
+              "start": list(scenario.start), "goal": list(scenario.goal)}
+    return dict(rockit_sailboat(params, scenario.ocp.nodes), iterations=0)
 
 
 #: name -> (function, whether it must run in a fresh process)
