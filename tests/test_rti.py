@@ -149,3 +149,25 @@ def test_capture_guess_is_one_function_for_numbers_and_symbols(rh):
         np.testing.assert_array_equal(np.asarray(f(x, w_last, has_last, w_plan, 0.8, prev)).ravel(), number)
         states, _, t_f = nlp.unpack(number)
         assert t_f == pytest.approx(T) and np.array_equal(states[0], x)
+
+
+def test_a_long_horizon_keeps_the_stage_structured_qp_and_its_step_solves_the_full_qp():
+    """Beyond CONDENSE_MAX_NODES intervals the condensing's graph (N^2) is not built: the QP stays
+    HPIPM's stage-structured one, and its step satisfies the full QP's KKT conditions too."""
+    from apf_ocp.guidance.condensing import StageQP
+    if not ca.has_conic("hpipm"):
+        pytest.skip("no HPIPM in this CasADi")
+    dt = 2.0 / (2 * rti_module.CONDENSE_MAX_NODES)  # a 2 s horizon in twice the condensed intervals
+    sc = apf_ocp.load_scenario(ROOT / "problems" / "thesis" / "motorboat.toml",
+                               [*DEFAULT, f"hybrid.dt={dt}", f"hybrid.step={dt}"])
+    rh = SoundRH(sc)
+    rti, nlp = rh.rti, rh.nlp
+    assert nlp.N == 2 * rti_module.CONDENSE_MAX_NODES and isinstance(rti.form, StageQP) and rti.qpsol == "hpipm"
+    x0 = initial_state(sc)
+    sol = nlp.solve(rh.parameters(x0), rh.first_guess(x0))
+    assert sol.success
+    w_bar, lw_bar, lg_bar = (np.asarray(v, float).ravel() for v in nlp.shift(sol.w, sol.lam_w, sol.lam_g, 1, t0=dt))
+    x = w_bar[nlp.x_slice(0)] + np.array([0.02, 0.03, 0.002, -0.001])  # off the plan, into the river (y >= 0)
+    d, lam_w, lam_g = (np.asarray(v, float).ravel() for v in rti.iterate(x, w_bar, lw_bar, lg_bar, dt))
+    stationarity, primal = qp_kkt(rti, w_bar, lg_bar, dt, x, d - w_bar, lam_w, lam_g)
+    assert stationarity < 1e-5 and primal < 1e-7

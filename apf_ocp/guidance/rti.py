@@ -75,6 +75,11 @@ HPIPM_OPTIONS = {"mode": "robust", "iter_max": 20, "warm_start": 0,
 
 #: the dense QP solver of the condensed QP (guidance/condensing.py), used when CasADi has it
 CONDENSED_QPSOL = "daqp"
+#: the most intervals the QP is condensed at: the condensing's symbolic graph grows with N^2 (and its
+#: build faster): the motorboat's RH NLP built in 1.6 / 3.1 / 9.6 s at N = 16 / 32 / 64 condensed, against
+#: 1.2 / 1.8 s at N = 32 / 64 with HPIPM's stage-structured QP (and N = 200, hybrid.dt = 0.01 s, did
+#: not build in minutes); beyond it the QP stays stage-structured (HPIPM)
+CONDENSE_MAX_NODES = 16
 
 
 def rti_qpsol(qpsol: str) -> str:
@@ -168,7 +173,7 @@ class RealTimeIteration:
         hess = convex_blocks(ca.hessian(f + ca.dot(lam[curved], g[curved]), w)[0], nlp)
         lin = linearisation(w, p, lam, [g, ca.jacobian(g, w), ca.gradient(f, w), hess])
         j_sp, h_sp = lin.sparsity_out(1), hess.sparsity()
-        if condensable(nlp, nlp.initial_rows) and ca.has_conic(CONDENSED_QPSOL):  # dense, on the controls
+        if nlp.N <= CONDENSE_MAX_NODES and condensable(nlp, nlp.initial_rows) and ca.has_conic(CONDENSED_QPSOL):
             self.qpsol = CONDENSED_QPSOL
             self.form = CondensedQP(nlp, self.stage_rows, nlp.initial_rows, j_sp, h_sp, CONDENSED_QPSOL)
         else:
