@@ -84,7 +84,8 @@ def test_continuous_harness_reproduces_the_python_run(out, sets):
     assert c["counters"]["saturated"] == r.counters["saturated"]
 
 
-@pytest.mark.parametrize("u_max", [0, 2, 5, 10])
+# U_max 0 and 10 (the ends of Table 4.1's range) in CI; 2 and 5 with -m slow (25 s of C build each)
+@pytest.mark.parametrize("u_max", [0, pytest.param(2, marks=pytest.mark.slow), pytest.param(5, marks=pytest.mark.slow), 10])
 def test_hybrid_harness_fatrop_captures_the_goal_as_python(out, u_max):
     sc = apf_ocp.load_scenario(MOTORBOAT, [f"stream.u_max={u_max}", "hybrid.solver='fatrop'"])
     python = apf_ocp.solve(sc, "hybrid")                    # fatrop in Python: the same Functions
