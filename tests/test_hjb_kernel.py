@@ -140,13 +140,12 @@ def test_the_feet_computed_in_c_are_numpys(cached):
     speed = grid.speed_of(theta)
     hx, hy = grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]
     library = kernel.load()
-    table = hjb.speed_table(grid)
     cone = hjb.factored_cone(grid)
     assert cone["on"]  # the anisotropic boat's slowest speed beats the current at the goal: T0 factored out
     for axis in (0, 1):
         ours = hjb._feet(grid, axis, cone)
         theirs = kernel.feet(library, axis, grid.x, grid.y, grid.u, grid.v, grid.cost, speed * np.cos(theta),
-                             speed * np.sin(theta), table, cone, hx, hy, hjb.MAX_CELLS * min(hx, hy))
+                             speed * np.sin(theta), cone, hx, hy, hjb.MAX_CELLS * min(hx, hy))
         for key in ("tau", "corner", "sx", "sy"):
             mine = theirs[key] if axis == 0 else theirs[key].transpose(1, 0, 2)  # columns: line by line
             np.testing.assert_allclose(mine, ours[key], rtol=1e-12, atol=1e-12, err_msg=key)

@@ -44,7 +44,7 @@ _I64 = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
 _OUT_F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags=("C_CONTIGUOUS", "WRITEABLE"))
 _OUT_I64 = np.ctypeslib.ndpointer(dtype=np.int64, flags=("C_CONTIGUOUS", "WRITEABLE"))
 _i64, _f64 = ctypes.c_int64, ctypes.c_double
-_FEET_ARGS = [_i64, _i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _i64, _f64,
+_FEET_ARGS = [_i64, _i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64, _F64,
               _f64, _f64, _f64, _OUT_F64, _OUT_I64, _OUT_F64, _OUT_F64]
 _SWEEPS_ARGS = [_i64, _i64, _i64, _F64, _F64, _F64, _F64, _F64, _I64, _F64, _I64, _F64, _F64, _F64, _I64, _F64,
                 _F64, _F64, _i64, _f64, _F64, _F64, _f64, _f64, _f64, _f64, _f64, _f64, _i64, _OUT_F64,
@@ -174,18 +174,16 @@ def _cone_arrays(cone):
     return flags, np.ascontiguousarray(cone["nodes"], dtype=np.float64)
 
 
-def feet(library, axis, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach):
+def feet(library, axis, x, y, u, v, cost, vx, vy, cone, hx, hy, reach):
     """The feet of ``hjb._feet`` for sweep ``axis`` (0 rows, 1 columns), computed in C: a dict of
     tau, corner, sx, sy, each (ny, nx, headings) for the rows and (nx, ny, headings) for the columns
-    (line by line along the sweep); ``table``: ``hjb.speed_table``, ``cone``: ``hjb.factored_cone``."""
+    (line by line along the sweep); ``cone``: ``hjb.factored_cone`` (T0's speeds in its table)."""
     ny, nx, nh = u.shape[0], u.shape[1], vx.size
     shape = (ny, nx, nh) if axis == 0 else (nx, ny, nh)
     out = {"tau": np.empty(shape), "corner": np.empty(shape, np.int64), "sx": np.empty(shape), "sy": np.empty(shape)}
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, u, v, cost, vx, vy)]
-    table = np.ascontiguousarray(table, dtype=np.float64)
-    library.apf_zermelo_feet(nx, ny, nh, axis, *f64, *_cone_arrays(cone), table, table.size - 1,
-                             (table.size - 1) / (2 * np.pi), hx, hy, reach, out["tau"], out["corner"], out["sx"],
-                             out["sy"])
+    library.apf_zermelo_feet(nx, ny, nh, axis, *f64, *_cone_arrays(cone), hx, hy, reach, out["tau"], out["corner"],
+                             out["sx"], out["sy"])
     return out
 
 
@@ -198,8 +196,8 @@ def sweeps(library, T, x, y, u, v, cost, fixed, vx, vy, table, cone, hx, hy, rea
     if not (T.dtype == np.float64 and T.flags.c_contiguous and T.flags.writeable):
         raise ValueError("T must be a writeable C-contiguous float64 array")
     # the two axes' feet are independent: the columns' in a second thread (the call releases the GIL)
-    cols = in_background(feet, library, 1, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
-    rows = feet(library, 0, x, y, u, v, cost, vx, vy, table, cone, hx, hy, reach)
+    cols = in_background(feet, library, 1, x, y, u, v, cost, vx, vy, cone, hx, hy, reach)
+    rows = feet(library, 0, x, y, u, v, cost, vx, vy, cone, hx, hy, reach)
     cols = cols.result()
     f64 = [np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, u, v, cost)]
     fixed = np.ascontiguousarray(fixed, dtype=np.int64)

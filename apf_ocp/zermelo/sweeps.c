@@ -120,8 +120,7 @@ static int stencil(double fx, double fy, int64_t nx, int64_t ny, int64_t *corner
 void apf_zermelo_feet(int64_t nx, int64_t ny, int64_t nh, int64_t axis,
                       const double *x, const double *y, const double *u, const double *v, const double *cost,
                       const double *vx_h, const double *vy_h,
-                      const double *cone, const double *cone_nodes, const double *table, int64_t ntable,
-                      double table_scale, double hx, double hy, double reach,
+                      const double *cone, const double *cone_nodes, double hx, double hy, double reach,
                       double *tau, int64_t *corner, double *sx, double *sy)
 {
     int64_t row, col, h;
